@@ -1,0 +1,21 @@
+"""DCRL objectives: the dual-advantage equations, the DualGAE estimator and the DualCriticLoss."""
+
+from torchrl_dcrl.objectives.functional import (
+    DualAdvantage,
+    dual_beta,
+    dual_generalized_advantage_estimate,
+    generalized_advantage_estimate,
+)
+from torchrl_dcrl.objectives.loss import DualCriticLoss
+from torchrl_dcrl.objectives.value import CRITICS, DualGAE, critic_values
+
+__all__ = [
+    "CRITICS",
+    "DualAdvantage",
+    "DualCriticLoss",
+    "DualGAE",
+    "critic_values",
+    "dual_beta",
+    "dual_generalized_advantage_estimate",
+    "generalized_advantage_estimate",
+]

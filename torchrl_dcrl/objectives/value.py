@@ -1,0 +1,337 @@
+"""``DualGAE``: DCRL's dual advantage as a TorchRL value estimator."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives.value import ValueEstimatorBase
+
+from torchrl_dcrl.objectives.functional import (
+    check_inputs,
+    check_unit_interval,
+    dual_generalized_advantage_estimate,
+    generalized_advantage_estimate,
+)
+
+__all__ = ["CRITICS", "DualGAE"]
+
+#: The two critic roles of DCRL. ``"oracle"`` is the critic that reads privileged inputs
+#: (``V(h, s)`` for DCRL/UAAC, ``V(s)`` for asymmetric AC); ``"standard"`` is the critic the
+#: dual advantage mixes in with weight beta (``V(h)``, or ``V(s)`` in the state-version ablation).
+CRITICS = ("oracle", "standard")
+
+
+def _next_key(key: NestedKey) -> tuple[str, ...]:
+    return ("next", *key) if isinstance(key, tuple) else ("next", key)
+
+
+def _get(tensordict: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
+    value = tensordict.get(key, None)
+    if value is None:
+        raise KeyError(f"{what}: key {key!r} is missing from the input tensordict")
+    return value
+
+
+def critic_values(
+    network: TensorDictModuleBase,
+    value_key: NestedKey,
+    tensordict: TensorDictBase,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``V(x_t)`` and ``V(x_{t+1})`` for every step, each one critic step from stored memory.
+
+    Every value is a single step of ``network`` from the recurrent state that was recorded for
+    that step while acting: the root entries hold the state before step t, and the ``"next"``
+    entries hold the state after it (an LSTM module writes ``("next", <hidden key>)``). So the
+    next value of a truncated step is computed on its true final observation, not on the reset
+    observation that follows it in the rollout. All ``2 * B * T`` steps run as one batch. For a
+    feed-forward critic this is simply the critic applied to the root and the next entries.
+
+    Args:
+        network: the critic; its ``in_keys`` must be present under the root and ``"next"``.
+        value_key: where ``network`` writes its value.
+        tensordict: ``[*B, T]`` data from a collector.
+
+    Returns:
+        ``(value, next_value)``, each shaped like the network's output on the batch.
+
+    Raises:
+        KeyError: an input of the critic (observation, state or recurrent state) is missing
+            under the root or ``"next"``, or the network does not write ``value_key``.
+    """
+    in_keys = [k for k in network.in_keys if k != "is_init"]
+    missing = [k for k in in_keys if tensordict.get(k, None) is None]
+    missing += [_next_key(k) for k in in_keys if tensordict.get(_next_key(k), None) is None]
+    if missing:
+        raise KeyError(
+            f"the critic writing {value_key!r} reads {missing} which the input tensordict does "
+            "not hold; recurrent critics need their hidden state recorded at every step (run "
+            "them in the collector's policy)"
+        )
+    root = tensordict.select(*network.in_keys, strict=False)
+    following = tensordict.get("next").select(*in_keys)
+    if "is_init" in network.in_keys:
+        is_init = _get(tensordict, "is_init", f"the critic writing {value_key!r}")
+        # The observation after step t continues the episode of step t.
+        following.set("is_init", torch.zeros_like(is_init))
+    with set_recurrent_mode(False):
+        out = network(torch.stack([root, following], 0))
+    values = out.get(value_key, None)
+    if values is None:
+        raise KeyError(
+            f"the critic does not write {value_key!r}; its out_keys are {network.out_keys}"
+        )
+    return values[0], values[1]
+
+
+class DualGAE(ValueEstimatorBase):
+    """The dual advantage of DCRL (eq. 2-5 of docs/algorithm.md) as a TorchRL value estimator.
+
+    Runs two critics over the same ``[*B, T]`` batch, computes each one's GAE and writes the
+    dual advantage ``A_dual = (1 - beta_t) A_orc + beta_t A_std`` together with each critic's
+    advantage and lambda-return target. Drop-in for :class:`torchrl.objectives.value.GAE`: call
+    it on collector output, read ``"advantage"``.
+
+    Values come either from the networks (each value one critic step from the recurrent state
+    recorded while acting, see :func:`critic_values`) or, when a network is ``None``, from the
+    tensordict (``oracle_value`` and ``("next", "oracle_value")``, likewise for the standard
+    critic). With one critic only (the single-critic baselines) the advantage is that critic's
+    plain GAE and ``dual_beta`` is 1 (standard) or 0 (oracle).
+
+    Args:
+        gamma: discount in [0, 1].
+        lmbda: GAE lambda in [0, 1].
+        beta: weight of the standard critic in [0, 1] (``0`` is UAAC).
+        clip_beta: apply DCRL's clipping rule (``beta_t = 0`` where ``A_std <= 0``).
+        oracle_value_network: the critic ``V(h, s)`` (or ``V(s)``), writing ``oracle_value``.
+        standard_value_network: the critic ``V(h)``, writing ``standard_value``.
+        critics: which critics take part, a subset of ``("oracle", "standard")``. Defaults to
+            the ones with a network, or both when neither has one (precomputed values).
+        differentiable: keep gradients through the value computation (off, as in TorchRL).
+        time_dim: the time dimension of the tensordict; defaults to the one named ``"time"``,
+            else the last.
+        device: device of the gamma/lmbda/beta buffers.
+
+    Keys (``set_keys``): inputs ``oracle_value``, ``standard_value``, ``reward``, ``done``,
+    ``terminated`` (the last three read under ``"next"``); outputs ``advantage``,
+    ``oracle_advantage``, ``standard_advantage``, ``oracle_value_target``,
+    ``standard_value_target``, ``dual_beta``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl_dcrl import DualGAE
+        >>> B, T = 2, 4
+        >>> data = TensorDict({
+        ...     "oracle_value": torch.zeros(B, T, 1), "standard_value": torch.zeros(B, T, 1),
+        ...     "next": {"reward": torch.ones(B, T, 1), "done": torch.zeros(B, T, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(B, T, 1, dtype=torch.bool),
+        ...              "oracle_value": torch.zeros(B, T, 1), "standard_value": torch.ones(B, T, 1)},
+        ... }, batch_size=[B, T])
+        >>> data = DualGAE(gamma=0.9, lmbda=0.0, beta=0.5)(data)
+        >>> data["oracle_advantage"][0, :, 0].tolist(), data["standard_advantage"][0, :, 0].tolist()
+        ([1.0, 1.0, 1.0, 1.0], [1.899999976158142, 1.899999976158142, 1.899999976158142, 1.899999976158142])
+        >>> data["advantage"][0, 0, 0].item()  # (1 - 0.5) * 1.0 + 0.5 * 1.9
+        1.4500000476837158
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys of :class:`DualGAE`, renameable with ``set_keys``.
+
+        Attributes:
+            advantage: output, the dual advantage. Defaults to ``"advantage"``.
+            oracle_advantage: output, the oracle critic's GAE. Defaults to ``"oracle_advantage"``.
+            standard_advantage: output, the standard critic's GAE.
+                Defaults to ``"standard_advantage"``.
+            oracle_value: the oracle critic's value (input when precomputed, else written).
+                Defaults to ``"oracle_value"``.
+            standard_value: the standard critic's value. Defaults to ``"standard_value"``.
+            oracle_value_target: output, the oracle critic's lambda-return.
+                Defaults to ``"oracle_value_target"``.
+            standard_value_target: output, the standard critic's lambda-return.
+                Defaults to ``"standard_value_target"``.
+            dual_beta: output, the per-step beta applied. Defaults to ``"dual_beta"``.
+            reward: read under ``"next"``. Defaults to ``"reward"``.
+            done: read under ``"next"``. Defaults to ``"done"``.
+            terminated: read under ``"next"``. Defaults to ``"terminated"``.
+        """
+
+        advantage: NestedKey = "advantage"
+        oracle_advantage: NestedKey = "oracle_advantage"
+        standard_advantage: NestedKey = "standard_advantage"
+        oracle_value: NestedKey = "oracle_value"
+        standard_value: NestedKey = "standard_value"
+        oracle_value_target: NestedKey = "oracle_value_target"
+        standard_value_target: NestedKey = "standard_value_target"
+        dual_beta: NestedKey = "dual_beta"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+
+    def __init__(
+        self,
+        *,
+        gamma: float | torch.Tensor,
+        lmbda: float | torch.Tensor,
+        beta: float | torch.Tensor = 0.5,
+        clip_beta: bool = True,
+        oracle_value_network: TensorDictModuleBase | None = None,
+        standard_value_network: TensorDictModuleBase | None = None,
+        critics: Sequence[str] | None = None,
+        differentiable: bool = False,
+        time_dim: int | None = None,
+        device: torch.device | None = None,
+    ) -> None:
+        super().__init__(value_network=None, differentiable=differentiable, device=device)
+        networks = {"oracle": oracle_value_network, "standard": standard_value_network}
+        if critics is None:
+            critics = [c for c in CRITICS if networks[c] is not None] or list(CRITICS)
+        critics = tuple(critics)
+        unknown = [c for c in critics if c not in CRITICS]
+        if unknown or not critics or len(set(critics)) != len(critics):
+            raise ValueError(f"critics must be a non-empty subset of {CRITICS}, got {critics}")
+        for name, network in networks.items():
+            if network is not None and name not in critics:
+                raise ValueError(f"a {name}_value_network was given but critics={critics}")
+        self.critics = critics
+        # Held outside the module tree, as TorchRL's estimators do: the loss owns the weights.
+        self.__dict__["oracle_value_network"] = oracle_value_network
+        self.__dict__["standard_value_network"] = standard_value_network
+        check_unit_interval("gamma", gamma)
+        check_unit_interval("lmbda", lmbda)
+        check_unit_interval("beta", beta)
+        for name, value in (("gamma", gamma), ("lmbda", lmbda), ("beta", beta)):
+            self.register_buffer(name, torch.as_tensor(value, dtype=torch.float32, device=device))
+        self.clip_beta = bool(clip_beta)
+        self.time_dim = time_dim
+
+    def set_beta(self, beta: float | torch.Tensor) -> None:
+        """Change beta in place (for schedules); raises ``ValueError`` outside [0, 1]."""
+        check_unit_interval("beta", beta)
+        self.beta.copy_(torch.as_tensor(beta))
+
+    @classmethod
+    def for_loss(cls, loss_module, **hyperparams) -> DualGAE:
+        """Build the estimator of a :class:`~torchrl_dcrl.DualCriticLoss` (TorchRL's hook)."""
+        hyperparams.setdefault("oracle_value_network", loss_module.oracle_critic_network)
+        hyperparams.setdefault("standard_value_network", loss_module.standard_critic_network)
+        hyperparams.setdefault("critics", loss_module.critics)
+        return cls(**hyperparams)
+
+    def network(self, critic: str) -> TensorDictModuleBase | None:
+        """The value network of ``critic`` (``"oracle"`` or ``"standard"``), or None."""
+        return self.__dict__[f"{critic}_value_network"]
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        keys = self.tensor_keys
+        in_keys = [_next_key(keys.reward), _next_key(keys.done), _next_key(keys.terminated)]
+        for critic in self.critics:
+            network = self.network(critic)
+            if network is None:
+                value = getattr(keys, f"{critic}_value")
+                in_keys += [value, _next_key(value)]
+            else:
+                in_keys += list(network.in_keys)
+                in_keys += [_next_key(k) for k in network.in_keys if k != "is_init"]
+        return list(dict.fromkeys(in_keys))
+
+    @property
+    def out_keys(self) -> list[NestedKey]:
+        keys = self.tensor_keys
+        out = [keys.advantage, keys.dual_beta]
+        for critic in self.critics:
+            out += [getattr(keys, f"{critic}_advantage"), getattr(keys, f"{critic}_value_target")]
+        return out
+
+    def forward(
+        self,
+        tensordict: TensorDictBase,
+        *,
+        params: TensorDictBase | None = None,
+        target_params: TensorDictBase | None = None,
+        time_dim: int | None = None,
+    ) -> TensorDictBase:
+        """Write the dual advantage, each critic's advantage and target, and ``dual_beta``.
+
+        Args:
+            tensordict: ``[*B, T]`` collector output.
+            params: unsupported (the networks are called as they are); must be None.
+            target_params: unsupported; must be None.
+            time_dim: overrides the constructor's ``time_dim``.
+
+        Returns:
+            ``tensordict``, updated in place.
+        """
+        if params is not None or target_params is not None:
+            raise ValueError("DualGAE calls its networks with their own parameters: pass no params")
+        if tensordict.batch_dims < 1:
+            raise ValueError("DualGAE needs a tensordict with a time dimension, got batch_size []")
+        time_dim = self._get_time_dim(time_dim, tensordict)
+        keys = self.tensor_keys
+        reward = _get(tensordict, _next_key(keys.reward), "DualGAE")
+        done = _get(tensordict, _next_key(keys.done), "DualGAE")
+        terminated = tensordict.get(_next_key(keys.terminated), done)
+        values = {}
+        with torch.set_grad_enabled(self.differentiable):
+            for critic in self.critics:
+                value_key = getattr(keys, f"{critic}_value")
+                network = self.network(critic)
+                if network is None:
+                    what = f"precomputed {critic} values (no {critic}_value_network)"
+                    value = _get(tensordict, value_key, what)
+                    next_value = _get(tensordict, _next_key(value_key), what)
+                else:
+                    value, next_value = critic_values(network, value_key, tensordict)
+                    tensordict.set(value_key, value)
+                    tensordict.set(_next_key(value_key), next_value)
+                values[critic] = value, next_value
+
+            if len(self.critics) == 2:
+                out = dual_generalized_advantage_estimate(
+                    self.gamma,
+                    self.lmbda,
+                    self.beta,
+                    *values["oracle"],
+                    *values["standard"],
+                    reward,
+                    done,
+                    terminated,
+                    clip_beta=self.clip_beta,
+                    time_dim=time_dim,
+                )
+                advantages = {"oracle": out.oracle_advantage, "standard": out.standard_advantage}
+                targets = {"oracle": out.oracle_value_target, "standard": out.standard_value_target}
+                advantage, beta = out.advantage, out.beta
+            else:
+                (critic,) = self.critics
+                value, next_value = values[critic]
+                check_inputs(
+                    time_dim,
+                    reward=reward,
+                    **{f"{critic}_value": value, f"next_{critic}_value": next_value},
+                    done=done,
+                    terminated=terminated,
+                )
+                advantage, target = generalized_advantage_estimate(
+                    self.gamma, self.lmbda, value, next_value, reward, done, terminated,
+                    time_dim=time_dim,
+                )
+                advantages, targets = {critic: advantage}, {critic: target}
+                # The single-critic baselines: only V(h) is beta = 1, only V(h, s) is beta = 0.
+                beta = torch.full_like(advantage, 1.0 if critic == "standard" else 0.0)
+
+        tensordict.set(keys.advantage, advantage)
+        tensordict.set(keys.dual_beta, beta)
+        for critic in self.critics:
+            tensordict.set(getattr(keys, f"{critic}_advantage"), advantages[critic])
+            tensordict.set(getattr(keys, f"{critic}_value_target"), targets[critic])
+        return tensordict
