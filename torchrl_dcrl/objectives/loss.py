@@ -188,6 +188,7 @@ class DualCriticLoss(LossModule):
 
     @property
     def functional(self) -> bool:
+        """False: the networks are plain submodules, called with their own parameters."""
         return False
 
     def critic_network(self, critic: str) -> TensorDictModuleBase | None:
@@ -196,6 +197,7 @@ class DualCriticLoss(LossModule):
 
     @property
     def in_keys(self) -> list[NestedKey]:
+        """What the loss reads, its value estimator's inputs included."""
         keys = self.tensor_keys
         in_keys = list(self.actor_network.in_keys) + [keys.action]
         if self.objective == "ppo":
@@ -207,6 +209,7 @@ class DualCriticLoss(LossModule):
 
     @property
     def out_keys(self) -> list[str]:
+        """The loss terms and diagnostics ``forward`` returns."""
         out = ["loss_objective", "loss_entropy", "entropy", "beta_applied_fraction", "beta_mean"]
         for critic in self.critics:
             out += [f"loss_critic_{critic}", f"explained_variance_{critic}"]
@@ -339,7 +342,9 @@ class DualCriticLoss(LossModule):
             out[f"explained_variance_{critic}"] = ev
 
         return out.named_apply(
-            lambda name, value: self._reduce_loss(value, tensordict).squeeze(-1)
-            if name.startswith("loss_")
-            else value
+            lambda name, value: (
+                self._reduce_loss(value, tensordict).squeeze(-1)
+                if name.startswith("loss_")
+                else value
+            )
         )

@@ -127,17 +127,18 @@ class DualGAE(ValueEstimatorBase):
         >>> from tensordict import TensorDict
         >>> from torchrl_dcrl import DualGAE
         >>> B, T = 2, 4
+        >>> zeros, ones = torch.zeros(B, T, 1), torch.ones(B, T, 1)
+        >>> not_done = torch.zeros(B, T, 1, dtype=torch.bool)
         >>> data = TensorDict({
-        ...     "oracle_value": torch.zeros(B, T, 1), "standard_value": torch.zeros(B, T, 1),
-        ...     "next": {"reward": torch.ones(B, T, 1), "done": torch.zeros(B, T, 1, dtype=torch.bool),
-        ...              "terminated": torch.zeros(B, T, 1, dtype=torch.bool),
-        ...              "oracle_value": torch.zeros(B, T, 1), "standard_value": torch.ones(B, T, 1)},
+        ...     "oracle_value": zeros, "standard_value": zeros,
+        ...     "next": {"reward": ones, "done": not_done, "terminated": not_done,
+        ...              "oracle_value": zeros, "standard_value": ones},
         ... }, batch_size=[B, T])
         >>> data = DualGAE(gamma=0.9, lmbda=0.0, beta=0.5)(data)
-        >>> data["oracle_advantage"][0, :, 0].tolist(), data["standard_advantage"][0, :, 0].tolist()
-        ([1.0, 1.0, 1.0, 1.0], [1.899999976158142, 1.899999976158142, 1.899999976158142, 1.899999976158142])
-        >>> data["advantage"][0, 0, 0].item()  # (1 - 0.5) * 1.0 + 0.5 * 1.9
-        1.4500000476837158
+        >>> data["oracle_advantage"][0, 0].item(), round(data["standard_advantage"][0, 0].item(), 4)
+        (1.0, 1.9)
+        >>> round(data["advantage"][0, 0].item(), 4)  # (1 - 0.5) * 1.0 + 0.5 * 1.9
+        1.45
     """
 
     @dataclass
@@ -232,6 +233,7 @@ class DualGAE(ValueEstimatorBase):
 
     @property
     def in_keys(self) -> list[NestedKey]:
+        """What the estimator reads: rewards and flags under ``"next"``, each critic's inputs."""
         keys = self.tensor_keys
         in_keys = [_next_key(keys.reward), _next_key(keys.done), _next_key(keys.terminated)]
         for critic in self.critics:
@@ -246,6 +248,7 @@ class DualGAE(ValueEstimatorBase):
 
     @property
     def out_keys(self) -> list[NestedKey]:
+        """The advantages, targets and per-step beta the estimator writes."""
         keys = self.tensor_keys
         out = [keys.advantage, keys.dual_beta]
         for critic in self.critics:
@@ -322,7 +325,13 @@ class DualGAE(ValueEstimatorBase):
                     terminated=terminated,
                 )
                 advantage, target = generalized_advantage_estimate(
-                    self.gamma, self.lmbda, value, next_value, reward, done, terminated,
+                    self.gamma,
+                    self.lmbda,
+                    value,
+                    next_value,
+                    reward,
+                    done,
+                    terminated,
                     time_dim=time_dim,
                 )
                 advantages, targets = {critic: advantage}, {critic: target}
