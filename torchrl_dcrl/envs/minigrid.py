@@ -1,0 +1,141 @@
+"""MiniGrid with the full grid as privileged state."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from torchrl.envs import (
+    Compose,
+    GymWrapper,
+    InitTracker,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+)
+
+from torchrl_dcrl.envs.transforms import PrivilegedState
+
+__all__ = ["MiniGridPrivileged", "encode_full_grid", "make_minigrid_env"]
+
+try:
+    import minigrid  # noqa: F401  (registers the MiniGrid ids)
+    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
+    from minigrid.minigrid_env import MiniGridEnv
+except ImportError:  # pragma: no cover - reported by make_minigrid_env
+    MiniGridEnv = None
+
+_FULL_GRID = "full_grid"
+
+
+def encode_full_grid(env: MiniGridEnv) -> np.ndarray:
+    """The full grid as MiniGrid's ``FullyObsWrapper`` encodes it, ``[width, height, 3]`` uint8.
+
+    Each cell holds (object, color, state); the agent's cell holds (agent=10, red, direction).
+    Equal to ``FullyObsWrapper(env).observation(...)["image"]`` and about 2.6x faster: one list
+    comprehension over the cells and one array, instead of a numpy write per cell.
+    """
+    empty = (OBJECT_TO_IDX["empty"], 0, 0)
+    cells = [empty if cell is None else cell.encode() for cell in env.grid.grid]
+    grid = np.array(cells, dtype=np.uint8).reshape(env.height, env.width, 3).transpose(1, 0, 2)
+    grid = np.ascontiguousarray(grid)
+    x, y = env.agent_pos
+    grid[x, y] = (OBJECT_TO_IDX["agent"], COLOR_TO_IDX["red"], env.agent_dir)
+    return grid
+
+
+class MiniGridPrivileged(gym.ObservationWrapper):
+    """Observation dict ``{observation, direction, full_grid}``; MiniGrid's ``mission`` is dropped.
+
+    ``observation`` is the egocentric partial view (``[view, view, 3]`` uint8), ``direction``
+    the agent's heading, ``full_grid`` the full grid (:func:`encode_full_grid`), computed inside
+    the (vectorized) gymnasium env so it is batched with the rest.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        grid = self.unwrapped
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": env.observation_space["image"],
+                "direction": env.observation_space["direction"],
+                _FULL_GRID: gym.spaces.Box(0, 255, (grid.width, grid.height, 3), np.uint8),
+            }
+        )
+
+    def observation(self, observation: dict) -> dict:
+        """Split MiniGrid's observation and add the full grid."""
+        return {
+            "observation": observation["image"],
+            "direction": observation["direction"],
+            _FULL_GRID: encode_full_grid(self.unwrapped),
+        }
+
+
+def _make_single(env_id: str, agent_view_size: int, max_episode_steps: int | None) -> gym.Env:
+    kwargs = {"agent_view_size": agent_view_size}
+    if max_episode_steps is not None:
+        kwargs["max_steps"] = max_episode_steps
+    return MiniGridPrivileged(gym.make(env_id, **kwargs))
+
+
+def make_minigrid_env(
+    env_id: str,
+    *,
+    num_envs: int = 16,
+    agent_view_size: int = 7,
+    seed: int = 0,
+    device: torch.device | str = "cpu",
+    max_episode_steps: int | None = None,
+) -> TransformedEnv:
+    """A batch of MiniGrid envs with ``observation``, ``direction`` and the privileged ``state``.
+
+    ``observation`` is the egocentric ``agent_view_size`` view, ``direction`` the heading
+    (one-hot), ``state`` the full grid encoded as MiniGrid's ``FullyObsWrapper`` does (agent
+    cell included), for any grid shape. The envs run in one process through gymnasium's
+    ``SyncVectorEnv`` with autoreset disabled (TorchRL resets the done ones), the fastest
+    correct path measured here. ``is_init`` marks episode starts (for recurrent policies);
+    ``episode_reward`` and ``step_count`` track each episode's return and length.
+
+    Args:
+        env_id: a registered MiniGrid id, e.g. ``"MiniGrid-DoorKey-5x5-v0"``.
+        num_envs: number of envs in the batch.
+        agent_view_size: side of the egocentric view (odd, >= 3).
+        seed: seeds env ``i`` with ``seed + i``.
+        device: device of the output tensors.
+        max_episode_steps: overrides MiniGrid's episode limit.
+
+    Returns:
+        A ``TransformedEnv`` of batch size ``[num_envs]``.
+
+    Raises:
+        ValueError: the id is not a MiniGrid env, or a bad ``num_envs``/``agent_view_size``.
+
+    Examples:
+        >>> env = make_minigrid_env("MiniGrid-DoorKey-5x5-v0", num_envs=2, agent_view_size=3)
+        >>> td = env.reset()
+        >>> td["observation"].shape, td["state"].shape
+        (torch.Size([2, 3, 3, 3]), torch.Size([2, 5, 5, 3]))
+    """
+    if MiniGridEnv is None:
+        raise ImportError("MiniGrid is not installed: pip install 'torchrl-dcrl[envs]'")
+    if env_id not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("MiniGrid-"))
+        raise ValueError(f"unknown MiniGrid id {env_id!r}; registered: {known}")
+    if not isinstance(gym.make(env_id).unwrapped, MiniGridEnv):
+        raise ValueError(f"{env_id!r} is not a MiniGrid env")
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if agent_view_size < 3 or agent_view_size % 2 == 0:
+        raise ValueError(f"agent_view_size must be odd and >= 3, got {agent_view_size}")
+    make = partial(_make_single, env_id, agent_view_size, max_episode_steps)
+    vector_env = SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
+    env = TransformedEnv(
+        GymWrapper(vector_env, device=device),
+        Compose(PrivilegedState(_FULL_GRID), InitTracker(), StepCounter(), RewardSum()),
+    )
+    env.set_seed(seed)
+    return env

@@ -1,0 +1,168 @@
+"""MiniWorld (first-person 3D) with the map as privileged state, rendered headless.
+
+Importing this module sets ``pyglet.options["headless"] = True`` before MiniWorld is imported,
+so rendering goes through EGL without a display, in this process and in every worker process
+that builds its envs through :func:`make_miniworld_env` (the env constructor imports it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from functools import partial
+from typing import Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from torchrl.envs import Compose, GymWrapper, InitTracker, RewardSum, StepCounter, TransformedEnv
+
+from torchrl_dcrl.envs.transforms import PrivilegedState
+
+__all__ = ["MiniWorldPrivileged", "make_miniworld_env"]
+
+_MAP_STATE = "map_state"
+
+
+def _import_miniworld():
+    try:
+        import pyglet
+    except ImportError as err:
+        raise ImportError(
+            "MiniWorld is not installed: pip install 'torchrl-dcrl[miniworld]'"
+        ) from err
+    pyglet.options["headless"] = True  # must precede the first import of miniworld
+    import miniworld  # noqa: F401  (registers the ids)
+
+    return miniworld
+
+
+class MiniWorldPrivileged(gym.Wrapper):
+    """Observation dict ``{observation, map_state}``; ``observation`` is the agent's RGB view.
+
+    ``map_state`` is either a vector (``state="vector"``): the agent's position in the room
+    bounds scaled to [-1, 1], its heading as (cos, sin), then for each movable entity (boxes,
+    balls, keys, health kits; not static decor) its scaled position and a presence flag, for
+    ``max_entities`` entities (the count at the first reset unless given; extra entities are
+    dropped, missing ones are zeros); or the overhead view of the map (``state="top_view"``),
+    rendered at the observation's resolution.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        state: Literal["vector", "top_view"] = "vector",
+        max_entities: int | None = None,
+    ) -> None:
+        super().__init__(env)
+        if state not in ("vector", "top_view"):
+            raise ValueError(f"state must be 'vector' or 'top_view', got {state!r}")
+        self.state = state
+        if state == "vector":
+            if max_entities is None:
+                env.reset(seed=0)
+                max_entities = len(self._others())
+            self.max_entities = max_entities
+            state_space = gym.spaces.Box(-np.inf, np.inf, (4 + 3 * max_entities,), np.float32)
+        else:
+            state_space = env.observation_space  # the top view at the observation's size
+        self.observation_space = gym.spaces.Dict(
+            {"observation": env.observation_space, _MAP_STATE: state_space}
+        )
+
+    def _others(self):
+        world = self.env.unwrapped
+        # static entities (decor) never move: they say nothing the env id does not
+        return [e for e in world.entities if e is not world.agent and not e.is_static]
+
+    def _scale(self, pos) -> tuple[float, float]:
+        world = self.env.unwrapped
+        x = 2 * (pos[0] - world.min_x) / max(world.max_x - world.min_x, 1e-6) - 1
+        z = 2 * (pos[2] - world.min_z) / max(world.max_z - world.min_z, 1e-6) - 1
+        return x, z
+
+    def _map_state(self) -> np.ndarray:
+        world = self.env.unwrapped
+        if self.state == "top_view":
+            return world.render_top_view(frame_buffer=world.obs_fb)
+        agent = world.agent
+        out = np.zeros(4 + 3 * self.max_entities, np.float32)
+        out[:4] = (*self._scale(agent.pos), math.cos(agent.dir), math.sin(agent.dir))
+        for i, entity in enumerate(self._others()[: self.max_entities]):
+            out[4 + 3 * i : 7 + 3 * i] = (*self._scale(entity.pos), 1.0)
+        return out
+
+    def reset(self, **kwargs):
+        """Reset and observe."""
+        observation, info = self.env.reset(**kwargs)
+        return {"observation": observation, _MAP_STATE: self._map_state()}, info
+
+    def step(self, action):
+        """Step and observe."""
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return (
+            {"observation": observation, _MAP_STATE: self._map_state()},
+            reward,
+            terminated,
+            truncated,
+            info,
+        )
+
+
+def _make_single(env_id: str, state: str, max_entities: int | None) -> gym.Env:
+    _import_miniworld()
+    # MiniWorld prints "Falling back to num_samples=4" for every context EGL gives it
+    with contextlib.redirect_stdout(io.StringIO()):
+        env = gym.make(env_id)
+    return MiniWorldPrivileged(env, state=state, max_entities=max_entities)
+
+
+def make_miniworld_env(
+    env_id: str,
+    *,
+    num_envs: int = 4,
+    state: Literal["vector", "top_view"] = "vector",
+    max_entities: int | None = None,
+    seed: int = 0,
+    device: torch.device | str = "cpu",
+) -> TransformedEnv:
+    """A batch of MiniWorld envs: first-person RGB ``observation`` and the privileged ``state``.
+
+    Rendering is headless (EGL). The envs of a batch share one process (each has its own
+    OpenGL context); for more throughput run several batches in worker processes with
+    TorchRL's ``MultiCollector``: each worker imports this module, hence headless pyglet.
+
+    Args:
+        env_id: a MiniWorld id, e.g. ``"MiniWorld-WallGap-v0"``.
+        num_envs: envs in the batch.
+        state: ``"vector"`` (positions, the default) or ``"top_view"`` (an overhead image).
+        max_entities: entities in the state vector (default: the count at the first reset).
+        seed: seeds env ``i`` with ``seed + i``.
+        device: device of the output tensors.
+
+    Raises:
+        ImportError: MiniWorld is not installed.
+        ValueError: unknown id or bad ``state``.
+
+    Examples:
+        >>> env = make_miniworld_env("MiniWorld-OneRoom-v0", num_envs=1)
+        >>> td = env.reset()
+        >>> td["observation"].shape, td["state"].shape
+        (torch.Size([1, 60, 80, 3]), torch.Size([1, 7]))
+    """
+    _import_miniworld()
+    if env_id not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("MiniWorld-"))
+        raise ValueError(f"unknown MiniWorld id {env_id!r}; registered: {known}")
+    if state not in ("vector", "top_view"):
+        raise ValueError(f"state must be 'vector' or 'top_view', got {state!r}")
+    make = partial(_make_single, env_id, state, max_entities)
+    vector_env = SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
+    env = TransformedEnv(
+        GymWrapper(vector_env, device=device),
+        Compose(PrivilegedState(_MAP_STATE), InitTracker(), StepCounter(), RewardSum()),
+    )
+    env.set_seed(seed)
+    return env

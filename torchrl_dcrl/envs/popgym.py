@@ -1,0 +1,128 @@
+"""POPGym envs with their hidden Markov state as privileged state."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from torchrl.envs import Compose, GymWrapper, InitTracker, RewardSum, StepCounter, TransformedEnv
+
+from torchrl_dcrl.envs.transforms import PrivilegedState
+
+__all__ = ["PopgymPrivileged", "make_popgym_env"]
+
+_MARKOV_STATE = "markov_state"
+
+
+class PopgymPrivileged(gym.Wrapper):
+    """Observation dict ``{observation, markov_state}``, both flattened to float32 vectors.
+
+    ``markov_state`` is the env's ``get_state()`` flattened through its ``state_space``
+    (one-hot for discrete parts). Multi-discrete actions are turned into one discrete action
+    with POPGym's ``DiscreteAction`` wrapper.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        from popgym.wrappers import DiscreteAction
+
+        env_id = env.spec.id if env.spec else type(env.unwrapped).__name__
+        base = env.unwrapped
+        if getattr(base, "state_space", None) is None or not hasattr(base, "get_state"):
+            raise ValueError(f"{env_id} does not expose its Markov state (no state_space)")
+        if isinstance(env.action_space, gym.spaces.MultiDiscrete):
+            env = DiscreteAction(base)  # it accepts only the bare POPGym env
+        if not isinstance(env.action_space, gym.spaces.Discrete):
+            raise ValueError(
+                f"{env_id} has {env.action_space} actions; the recurrent actor handles discrete "
+                "actions only"
+            )
+        super().__init__(env)
+        self._observation_space_in = base.observation_space
+        self._state_space = base.state_space
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": gym.spaces.flatten_space(base.observation_space),
+                _MARKOV_STATE: gym.spaces.flatten_space(base.state_space),
+            }
+        )
+        self.observation_space = gym.spaces.Dict(
+            {
+                k: gym.spaces.Box(-np.inf, np.inf, s.shape, np.float32)
+                for k, s in self.observation_space.items()
+            }
+        )
+
+    def _observe(self, observation) -> dict:
+        state = self.env.unwrapped.get_state()
+        return {
+            "observation": gym.spaces.flatten(self._observation_space_in, observation).astype(
+                np.float32
+            ),
+            _MARKOV_STATE: gym.spaces.flatten(self._state_space, state).astype(np.float32),
+        }
+
+    def reset(self, **kwargs):
+        """Reset and observe."""
+        observation, info = self.env.reset(**kwargs)
+        return self._observe(observation), info
+
+    def step(self, action):
+        """Step and observe."""
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return self._observe(observation), reward, terminated, truncated, info
+
+
+def _make_single(env_id: str) -> gym.Env:
+    import popgym  # noqa: F401  (registers the ids, also in worker processes)
+
+    return PopgymPrivileged(gym.make(env_id))
+
+
+def make_popgym_env(
+    env_id: str,
+    *,
+    num_envs: int = 16,
+    seed: int = 0,
+    device: torch.device | str = "cpu",
+) -> TransformedEnv:
+    """A batch of POPGym envs with ``observation`` and the hidden Markov ``state`` (vectors).
+
+    Every POPGym 1.0.7 env with discrete (or multi-discrete) actions exposes its Markov state
+    (``get_state`` and ``state_space``); the Labyrinth envs need ``mazelib``. The continuous
+    pendulum envs are rejected (the actor is categorical). See docs/envs.md for the list.
+
+    Args:
+        env_id: a POPGym id, e.g. ``"popgym-RepeatPreviousEasy-v0"``.
+        num_envs: envs in the batch.
+        seed: seeds env ``i`` with ``seed + i``.
+        device: device of the output tensors.
+
+    Raises:
+        ImportError: POPGym is not installed.
+        ValueError: unknown id, no Markov state, or continuous actions; the message names it.
+
+    Examples:
+        >>> env = make_popgym_env("popgym-RepeatPreviousEasy-v0", num_envs=2)
+        >>> env.reset()["state"].shape[0]
+        2
+    """
+    try:
+        import popgym  # noqa: F401  (registers the ids)
+    except ImportError as err:
+        raise ImportError("POPGym is not installed: pip install 'torchrl-dcrl[popgym]'") from err
+    if env_id not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("popgym-"))
+        raise ValueError(f"unknown POPGym id {env_id!r}; registered: {known}")
+    _make_single(env_id).close()  # fail here, naming the env, rather than in a vector worker
+    vector_env = SyncVectorEnv(
+        [partial(_make_single, env_id)] * num_envs, autoreset_mode=AutoresetMode.DISABLED
+    )
+    env = TransformedEnv(
+        GymWrapper(vector_env, device=device),
+        Compose(PrivilegedState(_MARKOV_STATE), InitTracker(), StepCounter(), RewardSum()),
+    )
+    env.set_seed(seed)
+    return env

@@ -1,0 +1,269 @@
+"""The recurrent actor and the critics of DCRL and its baselines, as TensorDict modules.
+
+Every network has its own encoder and, where it reads the history, its own LSTM whose state
+lives under ``<name>_h`` / ``<name>_c`` (and ``("next", <name>_h)`` after each step): nothing
+is shared, as in the authors' code. Put the actor and the critics together in the collector's
+policy (:func:`collector_policy`) so that all their recurrent states are recorded at every
+step; :func:`recurrent_primers` gives the env the matching ``TensorDictPrimer``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from torch import nn
+from torchrl.data import Categorical as CategoricalSpec
+from torchrl.data import Composite, OneHot, TensorSpec
+from torchrl.envs import EnvBase
+from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor
+from torchrl.modules.utils import get_primers_from_module
+
+from torchrl_dcrl.envs.transforms import STATE_KEY
+from torchrl_dcrl.modules.encoders import ObservationEncoder, orthogonal_init
+
+__all__ = [
+    "Concat",
+    "collector_policy",
+    "make_actor",
+    "make_history_critic",
+    "make_oracle_critic",
+    "make_state_critic",
+    "observation_keys",
+    "recurrent_primers",
+    "value_head",
+]
+
+#: Entries of an env's observation spec that are bookkeeping, not observations.
+NOT_OBSERVATIONS = ("is_init", "step_count", "episode_reward", STATE_KEY)
+
+
+def observation_keys(env: EnvBase) -> list[str]:
+    """The keys the policy may read: the env's observations minus the state and bookkeeping."""
+    keys = []
+    for key in env.observation_spec.keys(True, True):
+        if key in NOT_OBSERVATIONS or (isinstance(key, str) and key.endswith(("_h", "_c"))):
+            continue
+        keys.append(key)
+    if not keys:
+        raise ValueError(f"the env has no observation entries: {list(env.observation_spec.keys())}")
+    return keys
+
+
+def _specs(spec: Composite, keys: Sequence[str]) -> dict[str, TensorSpec]:
+    batch = len(spec.shape)
+    out = {}
+    for key in keys:
+        if key not in spec.keys(True, True):
+            raise KeyError(f"{key!r} is not in the env's observation spec {list(spec.keys())}")
+        leaf = spec[key]
+        out[key] = leaf[(0,) * batch] if batch else leaf
+    return out
+
+
+class Concat(nn.Module):
+    """Apply ``module`` to the concatenation of the inputs along the last dimension."""
+
+    def __init__(self, module: nn.Module) -> None:
+        super().__init__()
+        self.module = module
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """``module(cat(inputs, -1))``."""
+        return self.module(torch.cat(inputs, -1))
+
+
+def value_head(in_features: int, hidden: int = 64, out_features: int = 1, gain: float = 1.0):
+    """``Linear -> Tanh -> Linear``: DCRL's heads (64 tanh units), orthogonally initialized."""
+    head = nn.Sequential(nn.Linear(in_features, hidden), nn.Tanh(), nn.Linear(hidden, out_features))
+    orthogonal_init(head[0], math.sqrt(2))
+    orthogonal_init(head[2], gain)
+    return head
+
+
+def _history(name: str, specs: dict, embedding: int, hidden: int) -> list[TensorDictModuleBase]:
+    encoder = TensorDictModule(
+        ObservationEncoder(specs, embedding), in_keys=list(specs), out_keys=[f"{name}_embedding"]
+    )
+    lstm = LSTMModule(
+        input_size=embedding,
+        hidden_size=hidden,
+        in_keys=[f"{name}_embedding", f"{name}_h", f"{name}_c"],
+        out_keys=[f"{name}_features", ("next", f"{name}_h"), ("next", f"{name}_c")],
+    )
+    orthogonal_init(lstm.lstm)
+    return [encoder, lstm]
+
+
+def make_actor(
+    observation_spec: Composite,
+    action_spec: TensorSpec,
+    observation_keys: Sequence[str] = ("observation",),
+    *,
+    embedding: int = 64,
+    hidden: int = 64,
+    name: str = "actor",
+) -> ProbabilisticActor:
+    """The actor ``pi(a | h)``: encoder -> LSTM -> policy head -> categorical distribution.
+
+    Args:
+        observation_spec: the env's observation spec (batched or not).
+        action_spec: a ``OneHot`` or ``Categorical`` spec.
+        observation_keys: the observation entries the actor reads.
+        embedding: encoder output size.
+        hidden: LSTM size.
+        name: prefix of the actor's keys (``<name>_h``, ``<name>_features``).
+
+    Returns:
+        A ``ProbabilisticActor`` writing ``action``, ``action_log_prob`` and ``logits``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Composite, OneHot
+        >>> spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8))
+        >>> actor = make_actor(spec, OneHot(7))
+        >>> sorted(k for k in actor.in_keys)
+        ['actor_c', 'actor_h', 'is_init', 'observation']
+    """
+    specs = _specs(observation_spec, observation_keys)
+    n_actions, distribution = _categorical(action_spec)
+    head = TensorDictModule(
+        value_head(hidden, 64, n_actions, gain=0.01), [f"{name}_features"], ["logits"]
+    )
+    return ProbabilisticActor(
+        TensorDictSequential(*_history(name, specs, embedding, hidden), head),
+        in_keys=["logits"],
+        distribution_class=distribution,
+        spec=_unbatched(action_spec),
+        return_log_prob=True,
+    )
+
+
+def _unbatched(spec: TensorSpec) -> TensorSpec:
+    event = 1 if isinstance(spec, OneHot) else 0
+    batch = spec.ndim - event
+    return spec[(0,) * batch] if batch else spec
+
+
+def _categorical(action_spec: TensorSpec):
+    if isinstance(action_spec, OneHot):
+        return action_spec.shape[-1], OneHotCategorical
+    if isinstance(action_spec, CategoricalSpec):
+        from torchrl.modules import Categorical
+
+        return action_spec.n, Categorical
+    raise TypeError(
+        f"the actor handles discrete actions (OneHot or Categorical specs), got "
+        f"{type(action_spec).__name__}"
+    )
+
+
+def make_history_critic(
+    observation_spec: Composite,
+    observation_keys: Sequence[str] = ("observation",),
+    *,
+    value_key: str = "standard_value",
+    embedding: int = 64,
+    hidden: int = 64,
+    name: str = "standard",
+) -> TensorDictSequential:
+    """The standard critic ``V(h)``: its own encoder -> LSTM -> value head.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Composite
+        >>> spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8))
+        >>> make_history_critic(spec).out_keys[-1]
+        'standard_value'
+    """
+    specs = _specs(observation_spec, observation_keys)
+    head = TensorDictModule(value_head(hidden), [f"{name}_features"], [value_key])
+    return TensorDictSequential(*_history(name, specs, embedding, hidden), head)
+
+
+def make_oracle_critic(
+    observation_spec: Composite,
+    observation_keys: Sequence[str] = ("observation",),
+    *,
+    value_key: str = "oracle_value",
+    embedding: int = 64,
+    hidden: int = 64,
+    name: str = "oracle",
+) -> TensorDictSequential:
+    """The oracle critic ``V(h, s)``: history features and state features, then a value head.
+
+    Its own encoder and LSTM read the observations; a state encoder (no recurrence on the
+    state) reads ``"state"``; the two embeddings are concatenated.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Composite
+        >>> spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8),
+        ...                  state=Bounded(0, 10, (5, 5, 3), dtype=torch.uint8))
+        >>> "state" in make_oracle_critic(spec).in_keys
+        True
+    """
+    specs = _specs(observation_spec, observation_keys)
+    state = TensorDictModule(
+        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
+        [STATE_KEY],
+        [f"{name}_state_embedding"],
+    )
+    head = TensorDictModule(
+        Concat(value_head(hidden + embedding)),
+        [f"{name}_features", f"{name}_state_embedding"],
+        [value_key],
+    )
+    return TensorDictSequential(*_history(name, specs, embedding, hidden), state, head)
+
+
+def make_state_critic(
+    observation_spec: Composite,
+    *,
+    value_key: str = "oracle_value",
+    embedding: int = 64,
+    name: str = "state_critic",
+) -> TensorDictSequential:
+    """The state critic ``V(s)`` of asymmetric actor-critic: state encoder -> value head.
+
+    It has no memory. In asymmetric AC it fills the oracle slot (``value_key="oracle_value"``);
+    in DCRL's state-version ablation the standard slot (``value_key="standard_value"``).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Composite
+        >>> spec = Composite(state=Bounded(0, 10, (5, 5, 3), dtype=torch.uint8))
+        >>> make_state_critic(spec).in_keys
+        ['state']
+    """
+    encoder = TensorDictModule(
+        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
+        [STATE_KEY],
+        [f"{name}_embedding"],
+    )
+    head = TensorDictModule(value_head(embedding), [f"{name}_embedding"], [value_key])
+    return TensorDictSequential(encoder, head)
+
+
+def collector_policy(actor: TensorDictModuleBase, *critics: TensorDictModuleBase | None):
+    """The policy to collect with: the actor and every critic.
+
+    Running the critics while acting records all their recurrent states at each step, which
+    DualGAE and the losses start from.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Composite, OneHot
+        >>> spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8))
+        >>> policy = collector_policy(make_actor(spec, OneHot(7)), make_history_critic(spec), None)
+        >>> "standard_value" in policy.out_keys
+        True
+    """
+    return TensorDictSequential(actor, *(c for c in critics if c is not None))
+
+
+def recurrent_primers(module: nn.Module):
+    """The ``TensorDictPrimer`` that gives an env every recurrent state of ``module``."""
+    return get_primers_from_module(module, warn=False)
