@@ -41,7 +41,11 @@ NOT_OBSERVATIONS = ("is_init", "step_count", "episode_reward", STATE_KEY)
 
 
 def observation_keys(env: EnvBase) -> list[str]:
-    """The keys the policy may read: the env's observations minus the state and bookkeeping."""
+    """The keys the policy may read: the env's observations minus the state and bookkeeping.
+
+    Bookkeeping is ``is_init``, ``step_count``, ``episode_reward`` and the recurrent states
+    this library's networks add through primers (keys ending in ``_h`` or ``_c``).
+    """
     keys = []
     for key in env.observation_spec.keys(True, True):
         if key in NOT_OBSERVATIONS or (isinstance(key, str) and key.endswith(("_h", "_c"))):

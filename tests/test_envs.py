@@ -1,0 +1,276 @@
+import importlib.util
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from minigrid.core.world_object import Ball
+from minigrid.wrappers import FullyObsWrapper
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Unbounded
+from torchrl.envs import GymWrapper, TransformedEnv
+from torchrl.envs.libs.gym import default_info_dict_reader
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_dcrl.envs import PrivilegedState, RemovePrivilegedState, make_env, simulator_of
+from torchrl_dcrl.envs.minigrid import encode_full_grid, make_minigrid_env
+
+HAS_MINIWORLD = importlib.util.find_spec("miniworld") is not None
+HAS_POPGYM = importlib.util.find_spec("popgym") is not None
+NOOP = 6  # MiniGrid's "done" action: nothing happens in the Empty envs
+
+
+def one_hot(index, n, batch):
+    action = torch.zeros(batch, n, dtype=torch.int64)
+    action[:, index] = 1
+    return action
+
+
+@pytest.mark.parametrize(
+    "env_id, view, grid",
+    [
+        ("MiniGrid-DoorKey-5x5-v0", 3, (5, 5)),
+        ("MiniGrid-KeyCorridorS3R1-v0", 7, (7, 3)),  # not square
+        ("MiniGrid-Empty-Random-6x6-v0", 3, (6, 6)),
+    ],
+)
+def test_minigrid_specs_and_shapes(env_id, view, grid):
+    env = make_minigrid_env(env_id, num_envs=3, agent_view_size=view)
+    check_env_specs(env)
+    td = env.reset()
+    assert td["observation"].shape == (3, view, view, 3)
+    assert td["state"].shape == (3, *grid, 3)
+    assert td["direction"].shape == (3, 4)
+    assert "full_grid" not in td.keys() and "mission" not in td.keys()
+
+
+def test_minigrid_state_is_what_fully_obs_wrapper_sees():
+    env = make_minigrid_env("MiniGrid-DoorKey-5x5-v0", num_envs=4, agent_view_size=3, seed=3)
+    td = env.reset()
+    simulators = simulator_of(env.base_env).envs
+    for _ in range(60):
+        for i, sim in enumerate(simulators):
+            expected = FullyObsWrapper(sim).observation({})["image"]
+            assert (td["state"][i].numpy() == expected).all()
+        td["action"] = env.action_spec.rand()
+        _, td = env.step_and_maybe_reset(td)
+
+
+def test_fast_grid_encoding_matches_minigrid_on_many_layouts():
+    for env_id in [
+        "MiniGrid-KeyCorridorS3R1-v0",
+        "MiniGrid-MultiRoom-N2-S4-v0",
+        "MiniGrid-Unlock-v0",
+    ]:
+        sim = gym.make(env_id)
+        for seed in range(5):
+            sim.reset(seed=seed)
+            assert (
+                encode_full_grid(sim.unwrapped) == FullyObsWrapper(sim).observation({})["image"]
+            ).all()
+
+
+def test_state_sees_an_out_of_view_change_the_observation_does_not():
+    twins = [
+        make_minigrid_env("MiniGrid-Empty-6x6-v0", num_envs=1, agent_view_size=3, seed=0)
+        for _ in range(2)
+    ]
+    tds = [env.reset() for env in twins]
+    sim = simulator_of(twins[1].base_env).envs[0].unwrapped
+    ax, ay = sim.agent_pos
+    far = next(
+        (x, y)
+        for x in range(1, sim.width - 1)
+        for y in range(1, sim.height - 1)
+        if abs(x - ax) > 3 and abs(y - ay) > 3 or abs(x - ax) + abs(y - ay) > 5
+    )
+    sim.grid.set(*far, Ball("blue"))
+    outs = []
+    for env, td in zip(twins, tds, strict=True):
+        td["action"] = one_hot(NOOP, 7, 1)
+        outs.append(env.step(td)["next"])
+    assert torch.equal(outs[0]["observation"], outs[1]["observation"])
+    assert not torch.equal(outs[0]["state"], outs[1]["state"])
+    changed = (outs[0]["state"] != outs[1]["state"]).any(-1)[0].nonzero().tolist()
+    assert changed == [list(far)]
+
+
+def test_deployment_transform_removes_the_state():
+    env = make_minigrid_env("MiniGrid-DoorKey-5x5-v0", num_envs=2, agent_view_size=3)
+    env.append_transform(RemovePrivilegedState())
+    check_env_specs(env)
+    assert "state" not in env.observation_spec.keys()
+    rollout = env.rollout(5)
+    assert "state" not in rollout.keys(True)
+    peeking = TensorDictModule(
+        nn.Flatten(-3), in_keys=["state"], out_keys=["peek"]
+    )  # a policy that would read the state
+    with pytest.raises(KeyError, match="state"):
+        env.rollout(2, lambda td: peeking(td).set("action", env.action_spec.rand()))
+
+
+class PositionsOnly(gym.ObservationWrapper):
+    """CartPole that observes the cart and pole positions only; the full state goes to info."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+
+    def observation(self, observation):
+        return observation[[0, 2]].astype(np.float32)
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = super().step(action)
+        return observation, reward, terminated, truncated, {"full": self.unwrapped.state}
+
+    def reset(self, **kwargs):
+        observation, info = super().reset(**kwargs)
+        return observation, {"full": self.unwrapped.state}
+
+
+def test_state_from_a_callable_on_the_simulator():
+    env = TransformedEnv(
+        GymWrapper(PositionsOnly(gym.make("CartPole-v1"))),
+        PrivilegedState(
+            lambda sim: torch.as_tensor(np.asarray(sim.unwrapped.state), dtype=torch.float32),
+            spec=Unbounded(shape=(4,), dtype=torch.float32),
+        ),
+    )
+    check_env_specs(env)
+    rollout = env.rollout(10)
+    torch.testing.assert_close(rollout["next", "state"][:, [0, 2]], rollout["next", "observation"])
+    assert not torch.equal(rollout["state"][:, [1, 3]], torch.zeros(10, 2))
+
+
+def test_state_from_the_info_dict():
+    base = GymWrapper(PositionsOnly(gym.make("CartPole-v1")))
+    base.set_info_dict_reader(
+        default_info_dict_reader(
+            ["full"], spec={"full": Unbounded(shape=(4,), dtype=torch.float64)}
+        )
+    )
+    env = TransformedEnv(base, PrivilegedState("full"))
+    check_env_specs(env)
+    rollout = env.rollout(10)
+    assert "full" not in rollout.keys(True)
+    torch.testing.assert_close(
+        rollout["next", "state"][:, [0, 2]].float(), rollout["next", "observation"]
+    )
+
+
+def test_bad_state_sources_are_named():
+    base = GymWrapper(gym.make("CartPole-v1"))
+    with pytest.raises(KeyError, match="no_such_key"):
+        _ = TransformedEnv(base, PrivilegedState("no_such_key")).observation_spec
+    with pytest.raises(ValueError, match="spec"):
+        PrivilegedState(lambda sim: sim.state)
+    collision = TransformedEnv(
+        GymWrapper(gym.make("CartPole-v1")),
+        PrivilegedState("observation", state_key="observation2"),
+    )
+    collision.append_transform(
+        PrivilegedState(lambda sim: 0.0, state_key="observation2", spec=Unbounded(shape=(1,)))
+    )
+    with pytest.raises(ValueError, match="observation2"):
+        _ = collision.observation_spec
+
+
+def test_unknown_ids_are_named():
+    with pytest.raises(ValueError, match="Atari-Pong"):
+        make_env("Atari-Pong-v5")
+    with pytest.raises(ValueError, match="MiniGrid-NoSuchEnv-v0"):
+        make_env("MiniGrid-NoSuchEnv-v0")
+    with pytest.raises(ValueError, match="agent_view_size"):
+        make_env("MiniGrid-DoorKey-5x5-v0", agent_view_size=4)
+
+
+def test_make_env_feeds_a_collector_with_the_lstm_actor():
+    from torchrl.collectors import Collector
+
+    from torchrl_dcrl.modules import make_actor, observation_keys, recurrent_primers
+
+    env = make_env("MiniGrid-DoorKey-5x5-v0", num_envs=16)
+    actor = make_actor(env.observation_spec, env.action_spec, observation_keys(env))
+    env.append_transform(recurrent_primers(actor))
+    collector = Collector(env, actor, frames_per_batch=16 * 8, total_frames=16 * 16)
+    batches = list(collector)
+    assert len(batches) == 2 and batches[0].shape == (16, 8)
+    assert {"action", "action_log_prob", ("next", "actor_h"), "state"} <= set(batches[0].keys(True))
+
+
+@pytest.mark.skipif(not HAS_MINIWORLD, reason="MiniWorld is not installed (extra [miniworld])")
+@pytest.mark.parametrize("state", ["vector", "top_view"])
+def test_miniworld_specs_and_state(state):
+    env = make_env("MiniWorld-WallGap-v0", num_envs=2, state=state)
+    check_env_specs(env)
+    td = env.reset()
+    assert td["observation"].shape == (2, 60, 80, 3)
+    if state == "top_view":
+        assert td["state"].shape == (2, 60, 80, 3) and td["state"].dtype == torch.uint8
+        return
+    assert td["state"].shape == (2, 4 + 3)  # agent pose, then the goal box (decor excluded)
+    world = simulator_of(env.base_env).envs[0]
+    pose = torch.tensor(
+        [*world._scale(world.unwrapped.agent.pos), np.cos(world.unwrapped.agent.dir)]
+    )
+    torch.testing.assert_close(td["state"][0, :3], pose.float())
+    assert td["state"][0, -1] == 1.0  # the box is present
+
+
+@pytest.mark.skipif(not HAS_POPGYM, reason="POPGym is not installed (extra [popgym])")
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "popgym-RepeatPreviousEasy-v0",
+        "popgym-PositionOnlyCartPoleEasy-v0",
+        "popgym-BattleshipEasy-v0",
+    ],
+)
+def test_popgym_specs_and_markov_state(env_id):
+    env = make_env(env_id, num_envs=2)
+    check_env_specs(env)
+    td = env.reset()
+    sim = simulator_of(env.base_env).envs[0]
+    base = sim.unwrapped
+    expected = gym.spaces.flatten(base.state_space, base.get_state())
+    torch.testing.assert_close(td["state"][0], torch.as_tensor(expected, dtype=torch.float32))
+
+
+@pytest.mark.skipif(not HAS_POPGYM, reason="POPGym is not installed (extra [popgym])")
+def test_popgym_continuous_actions_are_rejected_by_name():
+    with pytest.raises(ValueError, match="PositionOnlyPendulumEasy"):
+        make_env("popgym-PositionOnlyPendulumEasy-v0")
+
+
+def test_docs_cartpole_example_trains_a_dcrl_step():
+    import runpy
+    from pathlib import Path
+
+    from torchrl.collectors import Collector
+
+    from torchrl_dcrl import DualCriticLoss
+    from torchrl_dcrl.modules import (
+        collector_policy,
+        make_actor,
+        make_history_critic,
+        make_oracle_critic,
+        recurrent_primers,
+    )
+
+    docs = Path(__file__).parents[1] / "docs"
+    example = docs / "examples" / "cartpole_positions.py"
+    code = example.read_text().split('"""\n\n', 1)[1]
+    assert code in (docs / "envs.md").read_text(), "docs/envs.md shows another version"
+    env = runpy.run_path(str(example))["make_cartpole"](4)
+    check_env_specs(env)
+    spec = env.observation_spec
+    actor = make_actor(spec, env.action_spec, ["observation"])
+    oracle, standard = make_oracle_critic(spec), make_history_critic(spec)
+    policy = collector_policy(actor, oracle, standard)
+    env.append_transform(recurrent_primers(policy))
+    batch = next(iter(Collector(env, policy, frames_per_batch=64, total_frames=64)))
+    sim_positions = batch["next", "state"][..., [0, 2]]
+    torch.testing.assert_close(sim_positions, batch["next", "observation"])
+    out = DualCriticLoss(actor, oracle, standard)(batch)
+    sum(v for k, v in out.items() if k.startswith("loss_")).backward()

@@ -1,0 +1,165 @@
+import pytest
+import torch
+from torchrl.collectors import Collector
+from torchrl.data import Bounded, OneHot
+from torchrl.envs import ExplorationType, set_exploration_type
+from torchrl.modules import set_recurrent_mode
+
+from torchrl_dcrl import DualCriticLoss
+from torchrl_dcrl.envs import RemovePrivilegedState, make_env
+from torchrl_dcrl.modules import (
+    GridEncoder,
+    LinearDecay,
+    ObservationEncoder,
+    collector_policy,
+    make_actor,
+    make_history_critic,
+    make_oracle_critic,
+    make_oracle_guiding_actor,
+    make_state_critic,
+    observation_keys,
+    recurrent_primers,
+    set_keep_probability,
+)
+
+HIDDEN_KEYS = ["actor_h", "actor_c", "oracle_h", "oracle_c", "standard_h", "standard_c"]
+
+
+def dcrl_setup(env_id="MiniGrid-DoorKey-5x5-v0", num_envs=8, view=3, seed=0):
+    torch.manual_seed(seed)
+    # short episodes, so that restarts fall inside the collected sequences
+    env = make_env(env_id, num_envs=num_envs, agent_view_size=view, seed=seed, max_episode_steps=20)
+    keys = observation_keys(env)
+    actor = make_actor(env.observation_spec, env.action_spec, keys)
+    oracle = make_oracle_critic(env.observation_spec, keys)
+    standard = make_history_critic(env.observation_spec, keys)
+    policy = collector_policy(actor, oracle, standard)
+    env.append_transform(recurrent_primers(policy))
+    return env, actor, oracle, standard, policy
+
+
+def collect(env, policy, steps=64):
+    collector = Collector(env, policy, frames_per_batch=env.batch_size[0] * steps, total_frames=-1)
+    batch = next(iter(collector))
+    collector.shutdown()
+    return batch
+
+
+def test_observation_keys_exclude_the_state():
+    env, actor, oracle, standard, _ = dcrl_setup()
+    assert sorted(observation_keys(env)) == ["direction", "observation"]
+    assert "state" not in actor.in_keys and "state" not in standard.in_keys
+    assert "state" in oracle.in_keys
+
+
+def test_recurrent_pass_reproduces_what_the_collector_computed():
+    env, _, _, _, policy = dcrl_setup()
+    batch = collect(env, policy)
+    assert batch["is_init"][:, 1:].any(), "episodes must restart inside the sequences"
+    with torch.no_grad(), set_recurrent_mode(True):
+        replay = policy(batch.select(*policy.in_keys, strict=False).clone())
+    for key in ["logits", "oracle_value", "standard_value"]:
+        torch.testing.assert_close(replay[key], batch[key], atol=1e-5, rtol=1e-5, msg=key)
+
+
+def test_hidden_states_are_zero_at_episode_starts_and_carried_otherwise():
+    env, _, _, _, policy = dcrl_setup()
+    batch = collect(env, policy)
+    starts = batch["is_init"].squeeze(-1)
+    assert starts[:, 1:].any()
+    for key in HIDDEN_KEYS:
+        assert (batch[key][starts] == 0).all(), key
+        carried = batch[key][:, 1:][~starts[:, 1:]]
+        previous = batch["next", key][:, :-1][~starts[:, 1:]]
+        torch.testing.assert_close(carried, previous, msg=key)
+        assert carried.abs().sum() > 0
+
+
+def test_dual_loss_on_collected_sequences_has_ratio_one():
+    env, actor, oracle, standard, policy = dcrl_setup()
+    batch = collect(env, policy, steps=32)
+    loss = DualCriticLoss(actor, oracle, standard)
+    out = loss(batch)
+    torch.testing.assert_close(out["kl_approx"], torch.tensor(0.0), atol=1e-6, rtol=0)
+    assert 0 < out["beta_applied_fraction"] < 1
+
+
+@pytest.mark.parametrize("side, expected", [((3, 3), 256), ((7, 7), 64), ((7, 3), 768)])
+def test_grid_encoder_fits_small_and_non_square_grids(side, expected):
+    encoder = GridEncoder(*side)
+    assert encoder.out_features == expected
+    out = encoder(torch.zeros(2, 5, *side, 3, dtype=torch.uint8))
+    assert out.shape == (2, 5, expected)
+
+
+def test_observation_encoder_rejects_unknown_shapes():
+    with pytest.raises(ValueError, match="weird"):
+        ObservationEncoder({"weird": Bounded(0, 1, (2, 3, 5, 7))})
+
+
+def test_state_critic_reads_the_state_only():
+    env, *_ = dcrl_setup()
+    critic = make_state_critic(env.observation_spec)
+    assert critic.in_keys == ["state"]
+    td = env.reset()
+    assert critic(td)["oracle_value"].shape == (8, 1)
+
+
+def guided_setup():
+    torch.manual_seed(0)
+    env = make_env("MiniGrid-DoorKey-5x5-v0", num_envs=4, agent_view_size=3)
+    keys = observation_keys(env)
+    actor = make_oracle_guiding_actor(env.observation_spec, env.action_spec, keys)
+    env.append_transform(recurrent_primers(actor))
+    return env, actor, keys
+
+
+def test_oracle_guiding_masks_follow_the_keep_probability():
+    env, actor, _ = guided_setup()
+    set_keep_probability(actor, 1.0)
+    assert (actor(env.reset())["oracle_mask"] == 1).all()
+    set_keep_probability(actor, 0.5)
+    mask = actor(env.reset())["oracle_mask"]
+    assert 0.3 < mask.mean() < 0.7
+    set_keep_probability(actor, 0.0)
+    assert (actor(env.reset())["oracle_mask"] == 0).all()
+
+
+def test_oracle_guiding_at_zero_never_reads_the_state():
+    env, actor, _ = guided_setup()
+    set_keep_probability(actor, 0.0)
+    env.append_transform(RemovePrivilegedState())
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(10, actor)
+    assert "state" not in rollout.keys(True) and rollout["action"].shape == (4, 10, 7)
+    set_keep_probability(actor, 0.3)
+    with pytest.raises(KeyError, match="state"):
+        env.rollout(10, actor)
+
+
+def test_oracle_guiding_training_reuses_the_recorded_mask():
+    env, actor, keys = guided_setup()
+    set_keep_probability(actor, 0.5)
+    critic = make_history_critic(env.observation_spec, keys)
+    policy = collector_policy(actor, critic)
+    env.append_transform(recurrent_primers(policy))
+    batch = collect(env, policy, steps=32)
+    out = DualCriticLoss(actor, None, critic)(batch)
+    # the same parameters and the recorded masks: the ratio is exactly 1
+    torch.testing.assert_close(out["kl_approx"], torch.tensor(0.0), atol=1e-6, rtol=0)
+
+
+def test_keep_probability_schedule_and_bounds():
+    schedule = LinearDecay(1000)
+    assert [schedule(f) for f in (0, 250, 1000, 5000)] == [1.0, 0.75, 0.0, 0.0]
+    _, actor, _ = guided_setup()
+    with pytest.raises(ValueError, match="keep-probability"):
+        set_keep_probability(actor, 1.5)
+    plain = make_actor(
+        env_spec := make_env("MiniGrid-Empty-5x5-v0", num_envs=1).observation_spec,
+        OneHot(7),
+        ["observation"],
+    )
+    del env_spec
+    with pytest.raises(ValueError, match="OracleGuidance"):
+        set_keep_probability(plain, 0.5)
