@@ -59,8 +59,9 @@ def ours(env_id: str, num_envs: int, view: int, steps: int) -> float:
 def collector(env_id: str, num_envs: int, view: int, steps: int) -> float:
     env = make_env(env_id, num_envs=num_envs, agent_view_size=view)
     frames = steps * num_envs
-    col = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=frames // 4,
-                    total_frames=frames)  # fmt: skip
+    col = Collector(
+        env, RandomPolicy(env.action_spec), frames_per_batch=frames // 4, total_frames=frames
+    )
     start = time.perf_counter()
     for _ in col:
         pass
@@ -77,14 +78,21 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    print(f"{args.env}, {args.num_envs} envs, view {args.agent_view_size}, "
-          f"{args.steps} vector steps x {args.repeats} repeats (median)")  # fmt: skip
+    print(
+        f"{args.env}, {args.num_envs} envs, view {args.agent_view_size}, "
+        f"{args.steps} vector steps x {args.repeats} repeats (median)"
+    )
     results = {}
-    for name, fn in [("MiniGrid alone (no state)", plain), ("raw gymnasium vector env", raw),
-                     ("make_env (TorchRL)", ours),
-                     ("Collector, random policy", collector)]:  # fmt: skip
-        rates = [fn(args.env, args.num_envs, args.agent_view_size, args.steps)
-                 for _ in range(args.repeats)]  # fmt: skip
+    for name, fn in [
+        ("MiniGrid alone (no state)", plain),
+        ("raw gymnasium vector env", raw),
+        ("make_env (TorchRL)", ours),
+        ("Collector, random policy", collector),
+    ]:
+        rates = [
+            fn(args.env, args.num_envs, args.agent_view_size, args.steps)
+            for _ in range(args.repeats)
+        ]
         results[name] = statistics.median(rates)
         print(f"  {name:28s} {results[name]:8.0f} steps/s")
     base = results["raw gymnasium vector env"]

@@ -274,3 +274,27 @@ def test_docs_cartpole_example_trains_a_dcrl_step():
     torch.testing.assert_close(sim_positions, batch["next", "observation"])
     out = DualCriticLoss(actor, oracle, standard)(batch)
     sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+
+
+def _wallgap():
+    return make_env("MiniWorld-WallGap-v0", num_envs=1)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_MINIWORLD, reason="MiniWorld is not installed (extra [miniworld])")
+def test_miniworld_renders_in_worker_processes():
+    from torchrl.collectors import MultiCollector
+    from torchrl.envs.utils import RandomPolicy
+
+    env = _wallgap()
+    collector = MultiCollector(
+        [_wallgap, _wallgap],
+        RandomPolicy(env.action_spec),
+        frames_per_batch=40,
+        total_frames=40,
+        sync=True,
+    )
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch["observation"].float().mean() > 10, "frames rendered black: no headless GL"
+    assert batch["state"].shape[-1] == 7

@@ -7,17 +7,9 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from torchrl.envs import (
-    Compose,
-    GymWrapper,
-    InitTracker,
-    RewardSum,
-    StepCounter,
-    TransformedEnv,
-)
+from torchrl.envs import TransformedEnv
 
-from torchrl_dcrl.envs.transforms import PrivilegedState
+from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["MiniGridPrivileged", "encode_full_grid", "make_minigrid_env"]
 
@@ -95,10 +87,9 @@ def make_minigrid_env(
 
     ``observation`` is the egocentric ``agent_view_size`` view, ``direction`` the heading
     (one-hot), ``state`` the full grid encoded as MiniGrid's ``FullyObsWrapper`` does (agent
-    cell included), for any grid shape. The envs run in one process through gymnasium's
-    ``SyncVectorEnv`` with autoreset disabled (TorchRL resets the done ones), the fastest
-    correct path measured here. ``is_init`` marks episode starts (for recurrent policies);
-    ``episode_reward`` and ``step_count`` track each episode's return and length.
+    cell included), for any grid shape. Batched by :func:`batched_privileged_env` (one
+    process, autoreset disabled: the fastest correct path measured here), which adds
+    ``is_init``, ``episode_reward`` and ``step_count``.
 
     Args:
         env_id: a registered MiniGrid id, e.g. ``"MiniGrid-DoorKey-5x5-v0"``.
@@ -127,15 +118,7 @@ def make_minigrid_env(
         raise ValueError(f"unknown MiniGrid id {env_id!r}; registered: {known}")
     if not isinstance(gym.make(env_id).unwrapped, MiniGridEnv):
         raise ValueError(f"{env_id!r} is not a MiniGrid env")
-    if num_envs < 1:
-        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     if agent_view_size < 3 or agent_view_size % 2 == 0:
         raise ValueError(f"agent_view_size must be odd and >= 3, got {agent_view_size}")
     make = partial(_make_single, env_id, agent_view_size, max_episode_steps)
-    vector_env = SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
-    env = TransformedEnv(
-        GymWrapper(vector_env, device=device),
-        Compose(PrivilegedState(_FULL_GRID), InitTracker(), StepCounter(), RewardSum()),
-    )
-    env.set_seed(seed)
-    return env
+    return batched_privileged_env(make, num_envs, _FULL_GRID, seed=seed, device=device)

@@ -16,10 +16,9 @@ from typing import Literal
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from torchrl.envs import Compose, GymWrapper, InitTracker, RewardSum, StepCounter, TransformedEnv
+from torchrl.envs import TransformedEnv
 
-from torchrl_dcrl.envs.transforms import PrivilegedState
+from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["MiniWorldPrivileged", "make_miniworld_env"]
 
@@ -159,10 +158,4 @@ def make_miniworld_env(
     if state not in ("vector", "top_view"):
         raise ValueError(f"state must be 'vector' or 'top_view', got {state!r}")
     make = partial(_make_single, env_id, state, max_entities)
-    vector_env = SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
-    env = TransformedEnv(
-        GymWrapper(vector_env, device=device),
-        Compose(PrivilegedState(_MAP_STATE), InitTracker(), StepCounter(), RewardSum()),
-    )
-    env.set_seed(seed)
-    return env
+    return batched_privileged_env(make, num_envs, _MAP_STATE, seed=seed, device=device)

@@ -7,10 +7,9 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from torchrl.envs import Compose, GymWrapper, InitTracker, RewardSum, StepCounter, TransformedEnv
+from torchrl.envs import TransformedEnv
 
-from torchrl_dcrl.envs.transforms import PrivilegedState
+from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["PopgymPrivileged", "make_popgym_env"]
 
@@ -117,12 +116,5 @@ def make_popgym_env(
         known = sorted(k for k in gym.registry if k.startswith("popgym-"))
         raise ValueError(f"unknown POPGym id {env_id!r}; registered: {known}")
     _make_single(env_id).close()  # fail here, naming the env, rather than in a vector worker
-    vector_env = SyncVectorEnv(
-        [partial(_make_single, env_id)] * num_envs, autoreset_mode=AutoresetMode.DISABLED
-    )
-    env = TransformedEnv(
-        GymWrapper(vector_env, device=device),
-        Compose(PrivilegedState(_MARKOV_STATE), InitTracker(), StepCounter(), RewardSum()),
-    )
-    env.set_seed(seed)
-    return env
+    make = partial(_make_single, env_id)
+    return batched_privileged_env(make, num_envs, _MARKOV_STATE, seed=seed, device=device)

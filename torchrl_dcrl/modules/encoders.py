@@ -54,14 +54,23 @@ class GridEncoder(nn.Module):
         super().__init__()
         if min(width, height) >= 7:
             self.conv = nn.Sequential(
-                nn.Conv2d(channels, 16, 2), nn.ReLU(), nn.MaxPool2d(2),
-                nn.Conv2d(16, 32, 2), nn.ReLU(), nn.Conv2d(32, 64, 2), nn.ReLU(),
-            )  # fmt: skip
+                nn.Conv2d(channels, 16, 2),
+                nn.ReLU(),
+                nn.MaxPool2d(2),
+                nn.Conv2d(16, 32, 2),
+                nn.ReLU(),
+                nn.Conv2d(32, 64, 2),
+                nn.ReLU(),
+            )
         else:
             self.conv = nn.Sequential(
-                nn.Conv2d(channels, 16, 2, padding=1), nn.ReLU(),
-                nn.Conv2d(16, 32, 2), nn.ReLU(), nn.Conv2d(32, 64, 2), nn.ReLU(),
-            )  # fmt: skip
+                nn.Conv2d(channels, 16, 2, padding=1),
+                nn.ReLU(),
+                nn.Conv2d(16, 32, 2),
+                nn.ReLU(),
+                nn.Conv2d(32, 64, 2),
+                nn.ReLU(),
+            )
         with torch.no_grad():
             self.out_features = self.conv(torch.zeros(1, channels, width, height)).numel()
 
@@ -84,10 +93,13 @@ class ImageEncoder(nn.Module):
     def __init__(self, height: int, width: int, channels: int = 3) -> None:
         super().__init__()
         self.conv = nn.Sequential(
-            nn.Conv2d(channels, 32, 5, stride=2), nn.ReLU(),
-            nn.Conv2d(32, 32, 5, stride=2), nn.ReLU(),
-            nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
-        )  # fmt: skip
+            nn.Conv2d(channels, 32, 5, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, 5, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, 4, stride=2),
+            nn.ReLU(),
+        )
         with torch.no_grad():
             self.out_features = self.conv(torch.zeros(1, channels, height, width)).numel()
 

@@ -132,14 +132,19 @@ def make_actor(
         ['actor_c', 'actor_h', 'is_init', 'observation']
     """
     specs = _specs(observation_spec, observation_keys)
-    n_actions, distribution = _categorical(action_spec)
+    n_actions = _categorical(action_spec)[0]
     head = TensorDictModule(
         value_head(hidden, 64, n_actions, gain=0.01), [f"{name}_features"], ["logits"]
     )
+    return categorical_actor([*_history(name, specs, embedding, hidden), head], action_spec)
+
+
+def categorical_actor(modules: Sequence[TensorDictModuleBase], action_spec: TensorSpec):
+    """``modules`` that write ``logits``, as a ``ProbabilisticActor`` over ``action_spec``."""
     return ProbabilisticActor(
-        TensorDictSequential(*_history(name, specs, embedding, hidden), head),
+        TensorDictSequential(*modules),
         in_keys=["logits"],
-        distribution_class=distribution,
+        distribution_class=_categorical(action_spec)[1],
         spec=_unbatched(action_spec),
         return_log_prob=True,
     )
@@ -265,7 +270,13 @@ def collector_policy(actor: TensorDictModuleBase, *critics: TensorDictModuleBase
         >>> "standard_value" in policy.out_keys
         True
     """
-    return TensorDictSequential(actor, *(c for c in critics if c is not None))
+    policy = TensorDictSequential(actor, *(c for c in critics if c is not None))
+    # keep actions, log-probs, values, masks and recurrent states; drop the intermediate
+    # embeddings, which the collector would otherwise copy into every batch
+    kept = [k for k in policy.out_keys if not str(k).endswith(("_embedding", "_features"))]
+    return TensorDictSequential(
+        actor, *(c for c in critics if c is not None), selected_out_keys=kept
+    )
 
 
 def recurrent_primers(module: nn.Module):

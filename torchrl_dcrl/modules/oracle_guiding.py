@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.data import Composite, TensorSpec
-from torchrl.modules import ProbabilisticActor
+from torchrl.modules import ProbabilisticActor  # noqa: F401  (the return type)
 from torchrl.modules.tensordict_module.rnn import recurrent_mode
 
 from torchrl_dcrl.envs.transforms import STATE_KEY
@@ -18,7 +18,7 @@ from torchrl_dcrl.modules.networks import (
     _categorical,
     _history,
     _specs,
-    _unbatched,
+    categorical_actor,
     value_head,
 )
 
@@ -128,20 +128,14 @@ def make_oracle_guiding_actor(
         >>> set_keep_probability(actor, 0.0)
     """
     specs = _specs(observation_spec, observation_keys)
-    n_actions, distribution = _categorical(action_spec)
+    n_actions = _categorical(action_spec)[0]
     guidance = OracleGuidance(
         f"{name}_features",
         ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
         value_head(hidden + embedding, 64, n_actions, gain=0.01),
         embedding,
     )
-    return ProbabilisticActor(
-        TensorDictSequential(*_history(name, specs, embedding, hidden), guidance),
-        in_keys=["logits"],
-        distribution_class=distribution,
-        spec=_unbatched(action_spec),
-        return_log_prob=True,
-    )
+    return categorical_actor([*_history(name, specs, embedding, hidden), guidance], action_spec)
 
 
 def set_keep_probability(actor: nn.Module, probability: float) -> None:

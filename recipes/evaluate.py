@@ -1,0 +1,116 @@
+"""Evaluate a trained run without the privileged state.
+
+    python recipes/evaluate.py runs/ppo_dcrl --episodes 100 [--deterministic] [--gif ep.gif]
+
+Loads the run's checkpoint, plays ``--episodes`` episodes on envs that hold no ``state`` (so a
+policy that read it would fail), and prints the mean and std of the return and the success
+rate. ``--gif`` also saves one episode as an animated GIF (MiniGrid: the full grid with the
+agent's view highlighted; MiniWorld: the agent's first-person view).
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+from torchrl_dcrl.envs import RemovePrivilegedState, make_env, simulator_of
+from torchrl_dcrl.modules import recurrent_primers, set_keep_probability
+from torchrl_dcrl.training import CheckpointError, TrainConfig, build_agent, evaluate
+from torchrl_dcrl.training.checkpoint import load_checkpoint
+from torchrl_dcrl.training.loop import _env_kwargs
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def load_actor(run_dir: str):
+    state = load_checkpoint(run_dir)
+    config = TrainConfig(**state["config"])
+    probe = make_env(config.env, num_envs=1, **_env_kwargs(config))
+    agent = build_agent(config, probe)
+    try:
+        agent.loss.load_state_dict(state["loss"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"the checkpoint in {run_dir} does not fit its config ({err})"
+        ) from err
+    if agent.guided:
+        set_keep_probability(agent.actor, 0.0)
+    return agent.actor.eval(), config, state
+
+
+def _frame(env, config):
+    sim = simulator_of(env.base_env).envs[0].unwrapped
+    if config.env.startswith("MiniGrid-"):
+        return sim.get_frame(highlight=True, tile_size=24)
+    if config.env.startswith("MiniWorld-"):
+        return sim.render_obs()
+    raise ValueError(f"--gif: no images to draw for {config.env}")
+
+
+@torch.no_grad()
+def save_gif(actor, config, path: str, seed: int, max_steps: int = 500) -> int:
+    from PIL import Image
+
+    env = make_env(config.env, num_envs=1, seed=seed, **_env_kwargs(config))
+    env.append_transform(RemovePrivilegedState())
+    env.append_transform(recurrent_primers(actor))
+    td = env.reset()
+    frames = [_frame(env, config)]
+    for _ in range(max_steps):
+        td = env.step(actor(td))
+        frames.append(_frame(env, config))
+        if td["next", "done"].any():
+            break
+        td = td["next"]
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=150, loop=0)
+    return len(frames)
+
+
+def main(argv=None) -> int:
+    parser = OneLineParser(prog="evaluate.py", description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", help="log dir of a run (holds checkpoint.pt)")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--deterministic", action="store_true", help="act with the mode")
+    parser.add_argument("--seed", type=int, default=12345)
+    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--gif", default="", help="save one episode to this GIF file")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        actor, config, state = load_actor(args.run_dir)
+    except (CheckpointError, ValueError, KeyError) as err:
+        print(f"evaluate.py: error: {err}", file=sys.stderr)
+        return 2
+    results = evaluate(
+        actor,
+        config.env,
+        episodes=args.episodes,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        deterministic=args.deterministic,
+        **_env_kwargs(config),
+    )
+    print(
+        f"{config.algo} on {config.env} after {state['frames']} frames, "
+        f"{results['episodes']} episodes without the state: return "
+        f"{results['eval_return']:.3f} +- {results['eval_return_std']:.3f}, "
+        f"success {results['eval_success_rate']:.0%}, length {results['eval_length']:.1f}"
+    )
+    if args.gif:
+        try:
+            n = save_gif(actor, config, args.gif, args.seed)
+        except ValueError as err:
+            print(f"evaluate.py: error: {err}", file=sys.stderr)
+            return 2
+        print(f"saved a {n}-frame episode to {Path(args.gif)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

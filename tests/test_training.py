@@ -1,0 +1,229 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_dcrl.training import ALGORITHMS, TrainConfig, a2c_defaults, ppo_defaults, train
+from torchrl_dcrl.training.plotting import read_scalar
+
+ROOT = Path(__file__).parents[1]
+ENV = "MiniGrid-Empty-Random-6x6-v0"
+SMALL = {
+    "env": ENV,
+    "num_envs": 4,
+    "hidden_size": 16,
+    "eval_episodes": 4,
+    "progress": False,
+    "agent_view_size": 3,
+}
+PPO_SMALL = {
+    **ppo_defaults(),
+    **SMALL,
+    "steps_per_env": 32,
+    "sequence_length": 16,
+    "minibatch_size": 64,
+    "epochs": 2,
+    "total_frames": 256,
+}
+A2C_SMALL = {**a2c_defaults(), **SMALL, "total_frames": 256}
+
+
+def run_recipe(script, *args, timeout=300):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
+
+
+def scalar_steps(log_dir, name="train/loss_objective"):
+    steps, _ = read_scalar(Path(log_dir) / "metrics" / "scalars", name)
+    return steps
+
+
+@pytest.mark.parametrize("objective", ["ppo", "a2c"])
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_every_algorithm_trains_checkpoints_and_evaluates(algo, objective, tmp_path):
+    base = PPO_SMALL if objective == "ppo" else A2C_SMALL
+    config = TrainConfig(
+        **{**base, "algo": algo, "log_dir": str(tmp_path), "guide_decay_fraction": 1.0}
+    ).validate()
+    summary = train(config)
+    assert summary["frames"] == 256
+    assert 0.0 <= summary["eval_success_rate"] <= 1.0 and summary["episodes"] == 4
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    for key in (
+        "frames",
+        "wall_s",
+        "fps",
+        "train_return",
+        "eval_return",
+        "eval_success_rate",
+        "config",
+    ):
+        assert key in on_disk
+    assert on_disk["config"]["algo"] == algo
+    assert (tmp_path / "checkpoint.pt").is_file() and (tmp_path / "config.json").is_file()
+    assert len(scalar_steps(tmp_path)) == 256 // config.frames_per_batch
+    critics = {"loss_critic_oracle", "loss_critic_standard"}
+    logged = {p.stem for p in (tmp_path / "metrics" / "scalars" / "train").glob("*.csv")}
+    expected = {
+        "recurrent": {"loss_critic_standard"},
+        "aac": {"loss_critic_oracle"},
+        "uaac": {"loss_critic_oracle"},
+        "oracle_guiding": {"loss_critic_oracle"},
+    }
+    assert logged & critics == expected.get(algo, critics)
+    if algo == "oracle_guiding":
+        _, keep = read_scalar(tmp_path / "metrics" / "scalars", "train/keep_probability")
+        assert keep[0] > keep[-1]
+
+
+def test_same_seed_same_metrics_other_seed_other_metrics(tmp_path):
+    def losses(seed, name):
+        config = TrainConfig(
+            **{**PPO_SMALL, "seed": seed, "eval_episodes": 0, "log_dir": str(tmp_path / name)}
+        )
+        train(config.validate())
+        return read_scalar(tmp_path / name / "metrics" / "scalars", "train/loss_critic_oracle")
+
+    first, again, other = losses(3, "a"), losses(3, "b"), losses(4, "c")
+    assert first == again
+    assert first[1] != other[1]
+
+
+def test_learning_curve_png_is_written(tmp_path):
+    config = TrainConfig(
+        **{**A2C_SMALL, "total_frames": 2048, "eval_episodes": 0, "log_dir": str(tmp_path)}
+    )
+    summary = train(config.validate())
+    png = tmp_path / "learning_curve.png"
+    assert summary["learning_curve"] == str(png) and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def _cli(config: dict) -> list[str]:
+    args = []
+    for key, value in config.items():
+        flag = "--" + key.replace("_", "-")
+        if isinstance(value, bool):
+            args.append(flag if value else "--no-" + flag[2:])
+        else:
+            args += [flag, str(value)]
+    return args
+
+
+def test_resume_after_kill_loses_and_repeats_no_metric_rows(tmp_path):
+    log_dir = tmp_path / "run"
+    config = {**A2C_SMALL, "total_frames": 32 * 40, "checkpoint_every": 5, "eval_episodes": 2}
+    args = [*_cli(config), "--log-dir", str(log_dir)]
+    process = subprocess.Popen(
+        [sys.executable, str(ROOT / "recipes" / "a2c_dcrl.py"), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=ROOT,
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline:  # kill after the second checkpoint, mid-interval
+        steps = scalar_steps(log_dir)
+        if len(steps) >= 12:
+            break
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert len(scalar_steps(log_dir)) < 40, "the run finished before it was killed"
+    resumed = run_recipe("a2c_dcrl.py", "--resume", str(log_dir), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    steps = scalar_steps(log_dir)
+    assert steps == [32 * (i + 1) for i in range(40)], "duplicate or missing rows"
+    summary = json.loads((log_dir / "summary.json").read_text())
+    assert summary["frames"] == 32 * 40 and summary["updates"] == 40
+
+
+def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):
+    config = TrainConfig(**{**A2C_SMALL, "eval_episodes": 0, "log_dir": str(tmp_path)})
+    train(config.validate())
+    mismatch = run_recipe(
+        "a2c_dcrl.py", "--resume", str(tmp_path), "--env", "MiniGrid-DoorKey-5x5-v0"
+    )
+    assert mismatch.returncode == 2 and "was trained with --env" in mismatch.stderr
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    corrupted = run_recipe("a2c_dcrl.py", "--resume", str(tmp_path))
+    assert corrupted.returncode == 2 and "corrupted" in corrupted.stderr
+    missing = run_recipe("ppo_dcrl.py", "--resume", str(tmp_path / "nowhere"))
+    assert missing.returncode == 2 and "no checkpoint" in missing.stderr
+    for result in (mismatch, corrupted, missing):
+        assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--algo", "sac"], "--algo"),
+        (["--env", "MiniGrid-NoSuchEnv-v0"], "MiniGrid-NoSuchEnv-v0"),
+        (["--beta", "1.5"], "--beta"),
+        (["--sequence-length", "5"], "--sequence-length"),
+    ],
+)
+def test_bad_flags_exit_with_one_line(args, message):
+    result = run_recipe("ppo_dcrl.py", *args, "--total-frames", "256")
+    assert result.returncode == 2
+    assert message in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_help_documents_every_flag():
+    out = run_recipe("a2c_dcrl.py", "--help").stdout
+    for flag in (
+        "--env",
+        "--algo",
+        "--beta",
+        "--total-frames",
+        "--num-envs",
+        "--agent-view-size",
+        "--seed",
+        "--log-dir",
+        "--resume",
+        "--device",
+        "--collector",
+    ):
+        assert flag in out
+
+
+def test_recipe_cli_and_evaluate_script(tmp_path):
+    train_run = run_recipe(
+        "ppo_dcrl.py", *_cli({**PPO_SMALL, "total_frames": 512}), "--log-dir", str(tmp_path)
+    )
+    assert train_run.returncode == 0, train_run.stderr
+    assert "eval without state" in train_run.stdout
+    gif = tmp_path / "episode.gif"
+    result = run_recipe("evaluate.py", str(tmp_path), "--episodes", "5", "--gif", str(gif))
+    assert result.returncode == 0, result.stderr
+    assert "5 episodes without the state" in result.stdout and "success" in result.stdout
+    assert gif.read_bytes()[:3] == b"GIF"
+    bad = run_recipe("evaluate.py", str(tmp_path / "nowhere"))
+    assert bad.returncode == 2 and "no checkpoint" in bad.stderr
+
+
+def test_multi_collector_gives_the_same_batch_layout(tmp_path):
+    config = TrainConfig(
+        **{
+            **PPO_SMALL,
+            "collector": "multi",
+            "num_workers": 2,
+            "log_dir": str(tmp_path),
+            "eval_episodes": 0,
+        }
+    )
+    summary = train(config.validate())
+    assert summary["frames"] == 256 and summary["updates"] == 2
+    assert torch.isfinite(
+        torch.tensor(read_scalar(tmp_path / "metrics" / "scalars", "train/loss_objective")[1])
+    ).all()

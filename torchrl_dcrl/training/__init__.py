@@ -1,0 +1,32 @@
+"""The shared training loop of the recipes, importable to compose runs in Python."""
+
+from torchrl_dcrl.training.agent import Agent, build_agent
+from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_dcrl.training.config import (
+    ALGORITHMS,
+    ConfigError,
+    TrainConfig,
+    a2c_defaults,
+    parse_args,
+    ppo_defaults,
+)
+from torchrl_dcrl.training.evaluation import evaluate
+from torchrl_dcrl.training.loop import main, train, update
+
+__all__ = [
+    "ALGORITHMS",
+    "Agent",
+    "CheckpointError",
+    "ConfigError",
+    "TrainConfig",
+    "a2c_defaults",
+    "build_agent",
+    "evaluate",
+    "load_checkpoint",
+    "main",
+    "parse_args",
+    "ppo_defaults",
+    "save_checkpoint",
+    "train",
+    "update",
+]

@@ -1,0 +1,102 @@
+"""Which networks each method trains: the one place that maps an algorithm to its parts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.envs import EnvBase
+from torchrl.modules import ProbabilisticActor
+
+from torchrl_dcrl.modules import (
+    collector_policy,
+    make_actor,
+    make_history_critic,
+    make_oracle_critic,
+    make_oracle_guiding_actor,
+    make_state_critic,
+    observation_keys,
+)
+from torchrl_dcrl.objectives import DualCriticLoss
+from torchrl_dcrl.training.config import TrainConfig
+
+__all__ = ["Agent", "build_agent"]
+
+#: algorithm -> (oracle slot, standard slot): "hs" is V(h, s), "h" is V(h), "s" is V(s).
+CRITICS = {
+    "recurrent": (None, "h"),
+    "aac": ("s", None),
+    "uaac": ("hs", None),
+    "oracle_guiding": ("hs", None),
+    "dcrl": ("hs", "h"),
+    "dcrl_noclip": ("hs", "h"),
+    "dcrl_state": ("hs", "s"),
+}
+
+
+@dataclass
+class Agent:
+    """The networks of one method, the policy to collect with, and its loss."""
+
+    actor: ProbabilisticActor
+    oracle_critic: TensorDictModuleBase | None
+    standard_critic: TensorDictModuleBase | None
+    policy: TensorDictSequential
+    loss: DualCriticLoss
+
+    @property
+    def guided(self) -> bool:
+        """Whether the actor reads the state through Oracle Guiding's mask."""
+        from torchrl_dcrl.modules import OracleGuidance
+
+        return any(isinstance(m, OracleGuidance) for m in self.actor.modules())
+
+
+def _critic(kind: str | None, slot: str, spec, keys, hidden: int):
+    value_key = f"{slot}_value"
+    if kind is None:
+        return None
+    if kind == "h":
+        return make_history_critic(
+            spec, keys, value_key=value_key, embedding=hidden, hidden=hidden, name=slot
+        )
+    if kind == "hs":
+        return make_oracle_critic(
+            spec, keys, value_key=value_key, embedding=hidden, hidden=hidden, name=slot
+        )
+    return make_state_critic(spec, value_key=value_key, embedding=hidden, name=f"{slot}_state")
+
+
+def build_agent(config: TrainConfig, env: EnvBase) -> Agent:
+    """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
+
+    Examples:
+        >>> from torchrl_dcrl.envs import make_env
+        >>> from torchrl_dcrl.training import TrainConfig
+        >>> env = make_env("MiniGrid-DoorKey-5x5-v0", num_envs=2)
+        >>> agent = build_agent(TrainConfig(env="MiniGrid-DoorKey-5x5-v0", algo="uaac"), env)
+        >>> agent.loss.critics
+        ('oracle',)
+    """
+    keys = observation_keys(env)
+    spec, hidden = env.observation_spec, config.hidden_size
+    make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
+    actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden)
+    oracle_kind, standard_kind = CRITICS[config.algo]
+    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden)
+    standard = _critic(standard_kind, "standard", spec, keys, hidden)
+    loss = DualCriticLoss(
+        actor,
+        oracle,
+        standard,
+        beta=config.beta,
+        clip_beta=config.algo != "dcrl_noclip",
+        objective=config.objective,
+        clip_epsilon=config.clip_epsilon,
+        entropy_coeff=config.entropy_coeff,
+        critic_coeff=config.critic_coeff,
+        loss_critic_type="l2",
+        normalize_advantage=config.normalize_advantage,
+    )
+    loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
+    return Agent(actor, oracle, standard, collector_policy(actor, oracle, standard), loss)

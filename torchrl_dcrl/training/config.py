@@ -1,0 +1,206 @@
+"""One config object for a training run, and its command line."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal
+
+__all__ = ["ALGORITHMS", "ConfigError", "TrainConfig", "a2c_defaults", "parse_args", "ppo_defaults"]
+
+#: The methods of the paper, all in one code path (docs/algorithm.md, "Baselines").
+ALGORITHMS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl", "dcrl_noclip", "dcrl_state")
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; the message names the option."""
+
+
+def _help(text: str, **kwargs: Any) -> Any:
+    return field(metadata={"help": text}, **kwargs)
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a run. The recipes only change the defaults (PPO vs A2C)."""
+
+    env: str = _help("environment id (MiniGrid-*, MiniWorld-*, popgym-*)", default="")
+    algo: str = _help(f"method: one of {', '.join(ALGORITHMS)}", default="dcrl")
+    objective: Literal["ppo", "a2c"] = _help("policy objective", default="ppo")
+    beta: float = _help("DCRL's weight of the standard critic, in [0, 1]", default=0.5)
+    total_frames: int = _help("environment frames to train for", default=200_000)
+    num_envs: int = _help("environments stepped in parallel", default=16)
+    steps_per_env: int = _help("steps per env per batch (update)", default=128)
+    agent_view_size: int = _help("MiniGrid egocentric view side (odd)", default=3)
+    seed: int = _help("seed of the networks, the envs and the sampling", default=0)
+    gamma: float = _help("discount", default=0.99)
+    lmbda: float = _help("GAE lambda", default=0.95)
+    lr: float = _help("learning rate", default=1e-3)
+    optimizer: Literal["adam", "rmsprop"] = _help("optimizer", default="adam")
+    optimizer_eps: float = _help("optimizer epsilon", default=1e-8)
+    rmsprop_alpha: float = _help("RMSprop smoothing", default=0.99)
+    max_grad_norm: float = _help("gradient-norm clip", default=0.5)
+    entropy_coeff: float = _help("entropy bonus weight", default=0.01)
+    critic_coeff: float = _help("weight of each critic's loss", default=0.5)
+    epochs: int = _help("PPO epochs per batch", default=4)
+    minibatch_size: int = _help("PPO minibatch size in frames", default=256)
+    sequence_length: int = _help(
+        "PPO: the batch is cut into slices of this many steps (each starts from the stored "
+        "recurrent state); must divide --steps-per-env",
+        default=32,
+    )
+    clip_epsilon: float = _help("PPO ratio clip", default=0.2)
+    normalize_advantage: bool = _help("standardize the advantage per minibatch", default=False)
+    hidden_size: int = _help("LSTM and embedding width", default=64)
+    guide_decay_fraction: float = _help(
+        "oracle guiding: fraction of training over which the state's keep-probability decays "
+        "linearly from 1 to 0",
+        default=0.5,
+    )
+    eval_episodes: int = _help("episodes of the final evaluation (without the state)", default=100)
+    log_dir: str = _help("where logs, checkpoints and summary.json go", default="runs/default")
+    logger: Literal["csv", "tensorboard", "wandb"] = _help("metrics backend", default="csv")
+    checkpoint_every: int = _help("updates between checkpoints", default=10)
+    resume: str = _help("continue the run whose log dir this is", default="")
+    collector: Literal["single", "multi"] = _help(
+        "single: one process; multi: worker processes (MultiCollector)", default="single"
+    )
+    num_workers: int = _help("collector worker processes with --collector multi", default=2)
+    device: str = _help("torch device", default="cpu")
+    progress: bool = _help("show a progress bar", default=True)
+
+    def validate(self) -> TrainConfig:
+        """Raise :class:`ConfigError` naming the first bad option."""
+        if not self.env:
+            raise ConfigError("--env is required")
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
+        if self.objective not in ("ppo", "a2c"):
+            raise ConfigError(f"--objective must be ppo or a2c, got {self.objective!r}")
+        for name in ("beta", "gamma", "lmbda", "guide_decay_fraction"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {value}")
+        for name in (
+            "total_frames",
+            "num_envs",
+            "steps_per_env",
+            "epochs",
+            "minibatch_size",
+            "sequence_length",
+            "hidden_size",
+            "checkpoint_every",
+            "num_workers",
+        ):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
+        if self.eval_episodes < 0:
+            raise ConfigError(f"--eval-episodes must be >= 0, got {self.eval_episodes}")
+        if self.objective == "ppo" and self.steps_per_env % self.sequence_length:
+            raise ConfigError(
+                f"--sequence-length {self.sequence_length} must divide --steps-per-env "
+                f"{self.steps_per_env}"
+            )
+        if self.lr <= 0 or self.clip_epsilon <= 0 or self.max_grad_norm <= 0:
+            raise ConfigError("--lr, --clip-epsilon and --max-grad-norm must be > 0")
+        if self.collector == "multi" and self.num_envs % self.num_workers:
+            raise ConfigError(
+                f"--num-envs {self.num_envs} must be a multiple of --num-workers {self.num_workers}"
+            )
+        return self
+
+    @property
+    def frames_per_batch(self) -> int:
+        """Frames collected per update."""
+        return self.num_envs * self.steps_per_env
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as plain data (for JSON)."""
+        return dataclasses.asdict(self)
+
+
+def ppo_defaults() -> dict[str, Any]:
+    """rl-starter-files' PPO: 16 envs x 128 steps, 4 epochs, minibatch 256, Adam 1e-3."""
+    return {
+        "objective": "ppo",
+        "optimizer": "adam",
+        "lr": 1e-3,
+        "steps_per_env": 128,
+        "epochs": 4,
+        "minibatch_size": 256,
+        "lmbda": 0.95,
+    }
+
+
+def a2c_defaults() -> dict[str, Any]:
+    """The DCRL authors' A2C: 16 envs x 8 steps, RMSprop 1e-3, lambda 1."""
+    return {
+        "objective": "a2c",
+        "optimizer": "rmsprop",
+        "lr": 1e-3,
+        "steps_per_env": 8,
+        "epochs": 1,
+        "lmbda": 1.0,
+        "sequence_length": 8,
+    }
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage block
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def parse_args(
+    argv: list[str] | None = None, defaults: dict[str, Any] | None = None, prog: str | None = None
+) -> TrainConfig:
+    """Build a validated :class:`TrainConfig` from the command line.
+
+    Every field is a ``--flag`` (``--total-frames``, ``--no-progress``...); ``defaults``
+    overrides the dataclass defaults. Bad values exit with status 2 and a one-line message.
+    """
+    defaults = {**(defaults or {})}
+    parser = _OneLineParser(
+        prog=prog,
+        description=TrainConfig.__doc__,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    for f in fields(TrainConfig):
+        default = defaults.get(f.name, f.default)
+        flag = f"--{_flag(f.name)}"
+        if f.type in ("bool", bool):
+            parser.add_argument(
+                flag,
+                default=default,
+                action=argparse.BooleanOptionalAction,
+                help=f.metadata["help"],
+            )
+            continue
+        kind = {"int": int, "float": float}.get(str(f.type), str)
+        choices = None
+        if str(f.type).startswith("Literal"):
+            choices = [c.strip().strip("'\"") for c in str(f.type)[8:-1].split(",")]
+        if f.name == "algo":
+            choices = list(ALGORITHMS)
+        parser.add_argument(
+            flag, type=kind, default=default, choices=choices, help=f.metadata["help"]
+        )
+    args = parser.parse_args(argv)
+    config = TrainConfig(**vars(args))
+    given = {token.split("=", 1)[0] for token in (sys.argv[1:] if argv is None else argv)}
+    # the flags the user typed: a resumed run keeps its checkpoint's values for the others
+    config.explicit = {
+        f.name
+        for f in fields(TrainConfig)
+        if {f"--{_flag(f.name)}", f"--no-{_flag(f.name)}"} & given
+    }
+    try:
+        return config.validate()
+    except ConfigError as err:
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    return config  # pragma: no cover
