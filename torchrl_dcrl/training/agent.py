@@ -9,6 +9,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_dcrl.modules import (
+    OracleGuidance,
     collector_policy,
     make_actor,
     make_history_critic,
@@ -47,8 +48,6 @@ class Agent:
     @property
     def guided(self) -> bool:
         """Whether the actor reads the state through Oracle Guiding's mask."""
-        from torchrl_dcrl.modules import OracleGuidance
-
         return any(isinstance(m, OracleGuidance) for m in self.actor.modules())
 
 

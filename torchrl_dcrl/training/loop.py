@@ -129,7 +129,7 @@ def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
     return collector
 
 
-def _as_sequences(batch: TensorDictBase, config: TrainConfig) -> TensorDictBase:
+def _as_sequences(batch: TensorDictBase) -> TensorDictBase:
     """``[envs, T]`` (``[workers, envs, T]`` from a MultiCollector) as ``[envs, T]``."""
     return batch.reshape(-1, batch.shape[-1])
 
@@ -260,9 +260,9 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
     recent_lengths = deque(state.get("recent_lengths", []), maxlen=100)
     schedule = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
     remaining = config.total_frames - frames
-    segment_seed = config.seed + 7919 * updates  # a resumed run reseeds its envs and sampling
-    if updates:
-        torch.manual_seed(segment_seed)
+    # a resumed run reseeds its envs (their state is not checkpointed); the RNGs of torch,
+    # numpy and random continue from the checkpoint
+    segment_seed = config.seed + 7919 * updates
 
     def checkpoint() -> None:
         save_checkpoint(
@@ -293,7 +293,7 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         start = time.perf_counter()
         try:
             for batch in collector:
-                batch = _as_sequences(batch, config)
+                batch = _as_sequences(batch)
                 frames += batch.numel()
                 done = batch["next", "done"].squeeze(-1)
                 recent.extend(batch["next", "episode_reward"][done].flatten().tolist())
