@@ -5,7 +5,7 @@ from torchrl.data import Bounded, OneHot
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.modules import set_recurrent_mode
 
-from torchrl_dcrl import DualCriticLoss
+from torchrl_dcrl import DualCriticLoss, DualGAE
 from torchrl_dcrl.envs import RemovePrivilegedState, make_env
 from torchrl_dcrl.modules import (
     GridEncoder,
@@ -53,13 +53,23 @@ def test_observation_keys_exclude_the_state():
 
 
 def test_recurrent_pass_reproduces_what_the_collector_computed():
-    env, _, _, _, policy = dcrl_setup()
+    env, actor, oracle, standard, policy = dcrl_setup()
     batch = collect(env, policy)
     assert batch["is_init"][:, 1:].any(), "episodes must restart inside the sequences"
+    assert "oracle_value" not in batch.keys(), "the collector runs only the critics' memory"
     with torch.no_grad(), set_recurrent_mode(True):
-        replay = policy(batch.select(*policy.in_keys, strict=False).clone())
-    for key in ["logits", "oracle_value", "standard_value"]:
-        torch.testing.assert_close(replay[key], batch[key], atol=1e-5, rtol=1e-5, msg=key)
+        replay = actor(batch.select(*actor.in_keys).clone())
+        sequence = {
+            k: c(batch.select(*c.in_keys).clone())[k]
+            for k, c in [("oracle_value", oracle), ("standard_value", standard)]
+        }
+    torch.testing.assert_close(replay["logits"], batch["logits"], atol=1e-5, rtol=1e-5)
+    # the values DualGAE computes from the recorded states equal one recurrent pass
+    DualGAE(gamma=0.99, lmbda=0.95, oracle_value_network=oracle, standard_value_network=standard)(
+        batch
+    )
+    for key, value in sequence.items():
+        torch.testing.assert_close(batch[key], value, atol=1e-5, rtol=1e-5, msg=key)
 
 
 def test_hidden_states_are_zero_at_episode_starts_and_carried_otherwise():

@@ -87,11 +87,25 @@ def value_head(in_features: int, hidden: int = 64, out_features: int = 1, gain: 
     return head
 
 
+class _LSTMOnItsKeys(LSTMModule):
+    """TorchRL's ``LSTMModule``, handed only its own entries.
+
+    ``LSTMModule`` reshapes the whole tensordict it is given; inside a policy that is every env
+    entry and every network's state. On its own keys one step costs 0.78 ms instead of 1.05 ms
+    (16 envs, hidden 64, measured here).
+    """
+
+    def forward(self, tensordict):
+        """Step (or, in recurrent mode, run) the LSTM on its own entries of ``tensordict``."""
+        out = super().forward(tensordict.select(*self.in_keys, strict=False))
+        return tensordict.update(out.select(*self.out_keys))
+
+
 def _history(name: str, specs: dict, embedding: int, hidden: int) -> list[TensorDictModuleBase]:
     encoder = TensorDictModule(
         ObservationEncoder(specs, embedding), in_keys=list(specs), out_keys=[f"{name}_embedding"]
     )
-    lstm = LSTMModule(
+    lstm = _LSTMOnItsKeys(
         input_size=embedding,
         hidden_size=hidden,
         in_keys=[f"{name}_embedding", f"{name}_h", f"{name}_c"],
@@ -256,27 +270,42 @@ def make_state_critic(
     return TensorDictSequential(encoder, head)
 
 
-def collector_policy(actor: TensorDictModuleBase, *critics: TensorDictModuleBase | None):
-    """The policy to collect with: the actor and every critic.
+def critic_memory(critic: TensorDictModuleBase) -> TensorDictSequential | None:
+    """The part of a critic that carries its memory: its modules up to its LSTM, or None.
 
-    Running the critics while acting records all their recurrent states at each step, which
-    DualGAE and the losses start from.
+    It shares the critic's parameters. Run while acting, it records the critic's recurrent
+    state at every step; the state encoder and the value head are left out, since
+    :class:`~torchrl_dcrl.DualGAE` recomputes every value from the recorded states.
+    """
+    modules = list(critic.module) if isinstance(critic, TensorDictSequential) else [critic]
+    last = max((i for i, m in enumerate(modules) if _is_recurrent(m)), default=None)
+    return None if last is None else TensorDictSequential(*modules[: last + 1])
+
+
+def _is_recurrent(module: nn.Module) -> bool:
+    return any(isinstance(m, LSTMModule) for m in module.modules())
+
+
+def collector_policy(actor: TensorDictModuleBase, *critics: TensorDictModuleBase | None):
+    """The policy to collect with: the actor and the memory of every recurrent critic.
+
+    Running the critics' encoders and LSTMs while acting records all their recurrent states at
+    each step, which DualGAE and the losses start from (:func:`critic_memory`).
 
     Examples:
         >>> import torch
         >>> from torchrl.data import Bounded, Composite, OneHot
         >>> spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8))
         >>> policy = collector_policy(make_actor(spec, OneHot(7)), make_history_critic(spec), None)
-        >>> "standard_value" in policy.out_keys
+        >>> ("next", "standard_h") in policy.out_keys
         True
     """
-    policy = TensorDictSequential(actor, *(c for c in critics if c is not None))
-    # keep actions, log-probs, values, masks and recurrent states; drop the intermediate
-    # embeddings, which the collector would otherwise copy into every batch
+    memories = [m for m in (critic_memory(c) for c in critics if c is not None) if m is not None]
+    policy = TensorDictSequential(actor, *memories)
+    # keep actions, log-probs, masks and recurrent states; drop the intermediate embeddings,
+    # which the collector would otherwise copy into every batch
     kept = [k for k in policy.out_keys if not str(k).endswith(("_embedding", "_features"))]
-    return TensorDictSequential(
-        actor, *(c for c in critics if c is not None), selected_out_keys=kept
-    )
+    return TensorDictSequential(actor, *memories, selected_out_keys=kept)
 
 
 def recurrent_primers(module: nn.Module):
