@@ -1,0 +1,102 @@
+"""End-to-end training frames/s: our recipes against torch-ac and sb3-contrib, side by side.
+
+    python benchmarks/throughput.py [--frames 30000] [--rounds 3]
+
+Every contender trains on the same env with matched settings (MiniGrid DoorKey-5x5, default 7x7
+view, 16 envs; PPO: 128 steps per env, 4 epochs, minibatch 256, recurrence 4; A2C: 8 steps per
+env, RMSprop; LSTM and heads of 64). Each run is its own process, and the contenders run in
+alternation (A B C A B C ...) so that drifts of a noisy machine hit all of them. Start-up is
+excluded: ours report training time only, the peers time from their second update. Prints the
+median frames/s of each and the ratios. Peers need the [bench] extra
+(torch-ac, stable-baselines3, sb3-contrib).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).parents[1]
+ENV = "MiniGrid-DoorKey-5x5-v0"
+
+
+def ours(recipe: str, algo: str, frames: int, seed: int) -> dict:
+    with tempfile.TemporaryDirectory() as log_dir:
+        extra = ["--sequence-length", "4"] if recipe == "ppo_dcrl" else []
+        cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--algo", algo, "--env", ENV,
+               "--agent-view-size", "7", "--num-envs", "16", "--total-frames", str(frames),
+               "--eval-episodes", "0", "--no-progress", "--seed", str(seed), "--log-dir", log_dir,
+               *extra]  # fmt: skip
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        summary = json.loads((Path(log_dir) / "summary.json").read_text())
+    return {"fps": summary["fps"], "return": summary["train_return"]}
+
+
+def peer(script: str, frames: int, seed: int, *args: str) -> dict:
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "peers" / script), "--env", ENV,
+           "--frames", str(frames), "--seed", str(seed), *args]  # fmt: skip
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+CONTENDERS = {
+    "ours PPO recurrent": lambda f, s: ours("ppo_dcrl", "recurrent", f, s),
+    "ours PPO dcrl": lambda f, s: ours("ppo_dcrl", "dcrl", f, s),
+    "torch-ac PPO": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "ppo"),
+    "sb3-contrib RecurrentPPO": lambda f, s: peer("sb3_peer.py", f, s),
+    "ours A2C recurrent": lambda f, s: ours("a2c_dcrl", "recurrent", f, s),
+    "ours A2C dcrl": lambda f, s: ours("a2c_dcrl", "dcrl", f, s),
+    "torch-ac A2C": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "a2c"),
+}
+NEEDS = {"torch-ac": "torch_ac", "sb3-contrib": "sb3_contrib"}
+
+#: (numerator, denominator, what the ratio says, target)
+RATIOS = [
+    ("ours PPO dcrl", "torch-ac PPO", "DCRL PPO / torch-ac PPO (fps)", ">= 1"),
+    ("ours PPO recurrent", "torch-ac PPO", "recurrent PPO / torch-ac PPO (fps)", ">= 1.5"),
+    ("ours PPO dcrl", "sb3-contrib RecurrentPPO", "DCRL PPO / sb3-contrib (fps)", ">= 3"),
+    ("ours PPO recurrent", "sb3-contrib RecurrentPPO", "recurrent PPO / sb3-contrib (fps)", ">= 3"),
+    ("ours PPO recurrent", "ours PPO dcrl", "DCRL / recurrent, PPO (wall time)", "<= 1.25"),
+    ("ours A2C recurrent", "ours A2C dcrl", "DCRL / recurrent, A2C (wall time)", "<= 1.25"),
+    ("ours A2C dcrl", "torch-ac A2C", "DCRL A2C / torch-ac A2C (fps)", ""),
+]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=30_000, help="timed frames per run")
+    parser.add_argument("--rounds", type=int, default=3, help="runs of each contender")
+    parser.add_argument("--only", default="", help="comma-separated contender names")
+    args = parser.parse_args()
+    names = [n for n in CONTENDERS if not args.only or n in args.only.split(",")]
+    missing = {n for n in names for p, mod in NEEDS.items()
+               if n.startswith(p) and importlib.util.find_spec(mod) is None}  # fmt: skip
+    if missing:
+        print(f"skipping {sorted(missing)}: pip install 'torchrl-dcrl[bench]'")
+        names = [n for n in names if n not in missing]
+    print(f"{ENV}, view 7x7, 16 envs, {args.frames} timed frames per run, {args.rounds} rounds")
+    results: dict[str, list[dict]] = {n: [] for n in names}
+    for round_ in range(args.rounds):
+        for name in names:
+            result = CONTENDERS[name](args.frames, round_)
+            results[name].append(result)
+            print(f"  round {round_ + 1}  {name:26s} {result['fps']:7.0f} fps  "
+                  f"return {result['return']:.3f}", flush=True)  # fmt: skip
+    median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
+    print("\nmedian frames/s")
+    for name, fps in median.items():
+        print(f"  {name:26s} {fps:7.0f}")
+    print("\nratios")
+    for a, b, label, target in RATIOS:
+        if a in median and b in median:
+            print(f"  {label:38s} {median[a] / median[b]:5.2f}   target {target or '-'}")
+
+
+if __name__ == "__main__":
+    main()

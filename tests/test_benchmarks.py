@@ -1,0 +1,29 @@
+"""Smoke runs of the benchmark scripts (a few hundred frames), so that they keep working.
+
+The figures themselves come from running the scripts, never from tests.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).parents[1]
+
+
+def run(*args, timeout=600):
+    result = subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                            timeout=timeout, cwd=ROOT)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout
+
+
+def test_env_throughput_smoke():
+    out = run("benchmarks/env_throughput.py", "--steps", "10", "--repeats", "1")
+    assert "make_env (TorchRL)" in out and "steps/s" in out
+
+
+def test_training_throughput_smoke_with_peers():
+    out = run("benchmarks/throughput.py", "--frames", "200", "--rounds", "1")
+    for name in ("ours PPO dcrl", "torch-ac PPO", "sb3-contrib RecurrentPPO", "torch-ac A2C"):
+        assert name in out
+    assert "DCRL / recurrent, PPO (wall time)" in out
