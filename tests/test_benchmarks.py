@@ -11,8 +11,9 @@ ROOT = Path(__file__).parents[1]
 
 
 def run(*args, timeout=600):
-    result = subprocess.run([sys.executable, *args], capture_output=True, text=True,
-                            timeout=timeout, cwd=ROOT)  # fmt: skip
+    result = subprocess.run(
+        [sys.executable, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     return result.stdout
 
@@ -27,3 +28,29 @@ def test_training_throughput_smoke_with_peers():
     for name in ("ours PPO dcrl", "torch-ac PPO", "sb3-contrib RecurrentPPO", "torch-ac A2C"):
         assert name in out
     assert "DCRL / recurrent, PPO (wall time)" in out
+
+
+def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
+    args = [
+        "benchmarks/suite.py",
+        "--suite",
+        "ablation",
+        "--games",
+        "MiniGrid-Empty-Random-6x6-v0",
+        "--methods",
+        "beta1-2,dcrl_state",
+        "--seeds",
+        "0,1",
+        "--frames",
+        "512",
+        "--out",
+        str(tmp_path),
+    ]
+    out = run(*args)
+    assert "| Empty-Random-6x6-v0 |" in out and "(n=2)" in out
+    summaries = sorted(tmp_path.glob("ablation/*/*/seed*/summary.json"))
+    assert len(summaries) == 4
+    stamps = [p.stat().st_mtime_ns for p in summaries]
+    run(*args)  # a rerun finds every run finished and only reports
+    assert [p.stat().st_mtime_ns for p in summaries] == stamps
+    assert (tmp_path / "ablation" / "curves.png").read_bytes()[:4] == b"\x89PNG"
