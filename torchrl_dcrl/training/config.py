@@ -30,7 +30,9 @@ class TrainConfig:
     algo: str = _help(f"method: one of {', '.join(ALGORITHMS)}", default="dcrl")
     objective: Literal["ppo", "a2c"] = _help("policy objective", default="ppo")
     beta: float = _help("DCRL's weight of the standard critic, in [0, 1]", default=0.5)
-    total_frames: int = _help("environment frames to train for", default=200_000)
+    total_frames: int = _help(
+        "environment frames to train for (rounded up to whole batches)", default=200_000
+    )
     num_envs: int = _help("environments stepped in parallel", default=16)
     steps_per_env: int = _help("steps per env per batch (update)", default=128)
     agent_view_size: int = _help("MiniGrid egocentric view side (odd)", default=3)

@@ -259,7 +259,9 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
     recent = deque(state.get("recent_returns", []), maxlen=100)
     recent_lengths = deque(state.get("recent_lengths", []), maxlen=100)
     schedule = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
-    remaining = config.total_frames - frames
+    # whole batches: the budget is rounded up to a multiple of the frames per batch
+    remaining = -(-(config.total_frames - frames) // config.frames_per_batch)
+    remaining *= config.frames_per_batch
     # a resumed run reseeds its envs (their state is not checkpointed); the RNGs of torch,
     # numpy and random continue from the checkpoint
     segment_seed = config.seed + 7919 * updates
