@@ -16,9 +16,14 @@ import torch
 
 from torchrl_dcrl.envs import RemovePrivilegedState, make_env, simulator_of
 from torchrl_dcrl.modules import recurrent_primers, set_keep_probability
-from torchrl_dcrl.training import CheckpointError, TrainConfig, build_agent, evaluate
-from torchrl_dcrl.training.checkpoint import load_checkpoint
-from torchrl_dcrl.training.loop import _env_kwargs
+from torchrl_dcrl.training import (
+    CheckpointError,
+    TrainConfig,
+    build_agent,
+    env_kwargs,
+    evaluate,
+    load_checkpoint,
+)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -29,7 +34,7 @@ class OneLineParser(argparse.ArgumentParser):
 def load_actor(run_dir: str):
     state = load_checkpoint(run_dir)
     config = TrainConfig(**state["config"])
-    probe = make_env(config.env, num_envs=1, **_env_kwargs(config))
+    probe = make_env(config.env, num_envs=1, **env_kwargs(config))
     agent = build_agent(config, probe)
     try:
         agent.loss.load_state_dict(state["loss"])
@@ -55,7 +60,7 @@ def _frame(env, config):
 def save_gif(actor, config, path: str, seed: int, max_steps: int = 500) -> int:
     from PIL import Image
 
-    env = make_env(config.env, num_envs=1, seed=seed, **_env_kwargs(config))
+    env = make_env(config.env, num_envs=1, seed=seed, **env_kwargs(config))
     env.append_transform(RemovePrivilegedState())
     env.append_transform(recurrent_primers(actor))
     td = env.reset()
@@ -94,7 +99,7 @@ def main(argv=None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
         deterministic=args.deterministic,
-        **_env_kwargs(config),
+        **env_kwargs(config),
     )
     print(
         f"{config.algo} on {config.env} after {state['frames']} frames, "

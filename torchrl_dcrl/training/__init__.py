@@ -11,7 +11,7 @@ from torchrl_dcrl.training.config import (
     ppo_defaults,
 )
 from torchrl_dcrl.training.evaluation import evaluate
-from torchrl_dcrl.training.loop import main, train, update
+from torchrl_dcrl.training.loop import env_kwargs, main, train, update
 
 __all__ = [
     "ALGORITHMS",
@@ -21,6 +21,7 @@ __all__ = [
     "TrainConfig",
     "a2c_defaults",
     "build_agent",
+    "env_kwargs",
     "evaluate",
     "load_checkpoint",
     "main",

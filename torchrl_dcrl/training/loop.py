@@ -35,7 +35,7 @@ from torchrl_dcrl.training.config import ConfigError, TrainConfig, parse_args
 from torchrl_dcrl.training.evaluation import evaluate
 from torchrl_dcrl.training.plotting import plot_learning_curve
 
-__all__ = ["main", "train"]
+__all__ = ["env_kwargs", "main", "train", "update"]
 
 #: Config fields that define the run; a resumed run must agree on them with its checkpoint.
 IDENTITY = (
@@ -55,13 +55,14 @@ IDENTITY = (
 METRICS = "metrics"  # the CSV logger's experiment name: <log_dir>/metrics/scalars/*.csv
 
 
-def _env_kwargs(config: TrainConfig) -> dict[str, Any]:
+def env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The suite-specific ``make_env`` arguments of ``config`` (the view size, on MiniGrid)."""
     return {"agent_view_size": config.agent_view_size} if config.env.startswith("MiniGrid-") else {}
 
 
 def _make_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
     env = make_env(
-        config.env, num_envs=num_envs, seed=seed, device=config.device, **_env_kwargs(config)
+        config.env, num_envs=num_envs, seed=seed, device=config.device, **env_kwargs(config)
     )
     if policy is not None:
         env.append_transform(recurrent_primers(policy))
@@ -342,7 +343,7 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         episodes=config.eval_episodes,
         num_envs=config.num_envs,
         seed=config.seed + 10_000,
-        **_env_kwargs(config),
+        **env_kwargs(config),
     )
     for key in ("eval_return", "eval_success_rate"):
         logger.log_scalar(f"eval/{key.removeprefix('eval_')}", results[key], step=frames)
