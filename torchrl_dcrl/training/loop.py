@@ -31,7 +31,7 @@ from torchrl_dcrl.training.checkpoint import (
     save_checkpoint,
     trim_scalars,
 )
-from torchrl_dcrl.training.config import ConfigError, TrainConfig, parse_args
+from torchrl_dcrl.training.config import ConfigError, TrainConfig, _flag, parse_args
 from torchrl_dcrl.training.evaluation import evaluate
 from torchrl_dcrl.training.plotting import plot_learning_curve
 
@@ -187,8 +187,7 @@ def _resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
     clashes = [f for f in IDENTITY if f in explicit and getattr(config, f) != getattr(stored, f)]
     if clashes:
         details = ", ".join(
-            f"--{f.replace('_', '-')} {getattr(stored, f)!r} (got {getattr(config, f)!r})"
-            for f in clashes
+            f"--{_flag(f)} {getattr(stored, f)!r} (got {getattr(config, f)!r})" for f in clashes
         )
         raise CheckpointError(f"{config.resume} was trained with {details}")
     for name in explicit - set(IDENTITY) - {"resume", "log_dir"}:
@@ -299,24 +298,22 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
                 batch = _as_sequences(batch)
                 frames += batch.numel()
                 done = batch["next", "done"].squeeze(-1)
-                recent.extend(batch["next", "episode_reward"][done].flatten().tolist())
-                recent_lengths.extend(batch["next", "step_count"][done].flatten().tolist())
+                returns = batch["next", "episode_reward"][done].flatten().tolist()
+                lengths = batch["next", "step_count"][done].flatten().tolist()
+                recent.extend(returns)
+                recent_lengths.extend(lengths)
                 metrics = update(agent, optimizer, batch, config)
                 updates += 1
                 if agent.guided:
                     metrics["keep_probability"] = schedule(frames)
-                    set_keep_probability(agent.actor, schedule(frames))
+                    set_keep_probability(agent.actor, metrics["keep_probability"])
                 collector.update_policy_weights_()
                 now = time.perf_counter()
                 wall, start = wall + now - start, now
                 metrics["fps"] = frames / wall
-                if done.any():
-                    metrics["episode_return"] = float(
-                        np.mean(batch["next", "episode_reward"][done].flatten().tolist())
-                    )
-                    metrics["episode_length"] = float(
-                        np.mean(batch["next", "step_count"][done].flatten().tolist())
-                    )
+                if returns:
+                    metrics["episode_return"] = float(np.mean(returns))
+                    metrics["episode_length"] = float(np.mean(lengths))
                 for key, value in metrics.items():
                     logger.log_scalar(f"train/{key}", value, step=frames)
                 if updates % config.checkpoint_every == 0:
