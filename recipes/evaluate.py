@@ -34,8 +34,7 @@ class OneLineParser(argparse.ArgumentParser):
 def load_actor(run_dir: str):
     state = load_checkpoint(run_dir)
     config = TrainConfig(**state["config"])
-    probe = make_env(config.env, num_envs=1, **env_kwargs(config))
-    agent = build_agent(config, probe)
+    agent = build_agent(config)
     try:
         agent.loss.load_state_dict(state["loss"])
     except RuntimeError as err:

@@ -7,11 +7,12 @@ from torchrl_dcrl.training.config import (
     ConfigError,
     TrainConfig,
     a2c_defaults,
+    env_kwargs,
     parse_args,
     ppo_defaults,
 )
 from torchrl_dcrl.training.evaluation import evaluate
-from torchrl_dcrl.training.loop import env_kwargs, main, train, update
+from torchrl_dcrl.training.loop import main, train, update
 
 __all__ = [
     "ALGORITHMS",

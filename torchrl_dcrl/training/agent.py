@@ -8,6 +8,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs import EnvBase
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_dcrl.envs import make_env
 from torchrl_dcrl.modules import (
     OracleGuidance,
     collector_policy,
@@ -19,7 +20,7 @@ from torchrl_dcrl.modules import (
     observation_keys,
 )
 from torchrl_dcrl.objectives import DualCriticLoss
-from torchrl_dcrl.training.config import TrainConfig
+from torchrl_dcrl.training.config import TrainConfig, env_kwargs
 
 __all__ = ["Agent", "build_agent"]
 
@@ -66,8 +67,10 @@ def _critic(kind: str | None, slot: str, spec, keys, hidden: int):
     return make_state_critic(spec, value_key=value_key, embedding=hidden, name=f"{slot}_state")
 
 
-def build_agent(config: TrainConfig, env: EnvBase) -> Agent:
+def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
     """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
+
+    Without ``env``, a one-env probe of ``config.env`` gives the specs and is closed again.
 
     Examples:
         >>> from torchrl_dcrl.envs import make_env
@@ -77,6 +80,12 @@ def build_agent(config: TrainConfig, env: EnvBase) -> Agent:
         >>> agent.loss.critics
         ('oracle',)
     """
+    if env is None:
+        probe = make_env(config.env, num_envs=1, seed=config.seed, **env_kwargs(config))
+        try:
+            return build_agent(config, probe)
+        finally:
+            probe.close()
     keys = observation_keys(env)
     spec, hidden = env.observation_spec, config.hidden_size
     make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor

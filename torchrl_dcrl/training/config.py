@@ -8,7 +8,15 @@ import sys
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
-__all__ = ["ALGORITHMS", "ConfigError", "TrainConfig", "a2c_defaults", "parse_args", "ppo_defaults"]
+__all__ = [
+    "ALGORITHMS",
+    "ConfigError",
+    "TrainConfig",
+    "a2c_defaults",
+    "env_kwargs",
+    "parse_args",
+    "ppo_defaults",
+]
 
 #: The methods of the paper, all in one code path (docs/algorithm.md, "Baselines").
 ALGORITHMS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl", "dcrl_noclip", "dcrl_state")
@@ -147,6 +155,11 @@ def a2c_defaults() -> dict[str, Any]:
         "lmbda": 1.0,
         "sequence_length": 8,
     }
+
+
+def env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The suite-specific ``make_env`` arguments of ``config`` (the view size, on MiniGrid)."""
+    return {"agent_view_size": config.agent_view_size} if config.env.startswith("MiniGrid-") else {}
 
 
 def _flag(name: str) -> str:

@@ -31,11 +31,17 @@ from torchrl_dcrl.training.checkpoint import (
     save_checkpoint,
     trim_scalars,
 )
-from torchrl_dcrl.training.config import ConfigError, TrainConfig, _flag, parse_args
+from torchrl_dcrl.training.config import (
+    ConfigError,
+    TrainConfig,
+    _flag,
+    env_kwargs,
+    parse_args,
+)
 from torchrl_dcrl.training.evaluation import evaluate
 from torchrl_dcrl.training.plotting import plot_learning_curve
 
-__all__ = ["env_kwargs", "main", "train", "update"]
+__all__ = ["main", "train", "update"]
 
 #: Config fields that define the run; a resumed run must agree on them with its checkpoint.
 IDENTITY = (
@@ -53,11 +59,6 @@ IDENTITY = (
     "sequence_length",
 )
 METRICS = "metrics"  # the CSV logger's experiment name: <log_dir>/metrics/scalars/*.csv
-
-
-def env_kwargs(config: TrainConfig) -> dict[str, Any]:
-    """The suite-specific ``make_env`` arguments of ``config`` (the view size, on MiniGrid)."""
-    return {"agent_view_size": config.agent_view_size} if config.env.startswith("MiniGrid-") else {}
 
 
 def _make_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
@@ -218,9 +219,7 @@ def setup(config: TrainConfig) -> dict[str, Any]:
         config, state = _resume_config(config)
     config.validate()
     _seed_everything(config.seed)
-    probe = _make_env(config, 1, config.seed)
-    agent = build_agent(config, probe)
-    probe.close()
+    agent = build_agent(config)
     agent.loss.to(config.device)
     optimizer = _optimizer(config, agent.loss.parameters())
     if state:
