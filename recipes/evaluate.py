@@ -14,8 +14,8 @@ from pathlib import Path
 
 import torch
 
-from torchrl_dcrl.envs import RemovePrivilegedState, make_env, simulator_of
-from torchrl_dcrl.modules import recurrent_primers, set_keep_probability
+from torchrl_dcrl.envs import simulator_of
+from torchrl_dcrl.modules import set_keep_probability
 from torchrl_dcrl.training import (
     CheckpointError,
     TrainConfig,
@@ -24,6 +24,7 @@ from torchrl_dcrl.training import (
     evaluate,
     load_checkpoint,
 )
+from torchrl_dcrl.training.evaluation import deployment_env
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -59,9 +60,7 @@ def _frame(env, config):
 def save_gif(actor, config, path: str, seed: int, max_steps: int = 500) -> int:
     from PIL import Image
 
-    env = make_env(config.env, num_envs=1, seed=seed, **env_kwargs(config))
-    env.append_transform(RemovePrivilegedState())
-    env.append_transform(recurrent_primers(actor))
+    env = deployment_env(actor, config.env, num_envs=1, seed=seed, **env_kwargs(config))
     td = env.reset()
     frames = [_frame(env, config)]
     for _ in range(max_steps):

@@ -10,7 +10,15 @@ from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl_dcrl.envs import RemovePrivilegedState, make_env
 from torchrl_dcrl.modules import recurrent_primers
 
-__all__ = ["evaluate"]
+__all__ = ["deployment_env", "evaluate"]
+
+
+def deployment_env(actor: torch.nn.Module, env_id: str, *, num_envs: int, seed: int, **env_kwargs):
+    """Envs as the deployed ``actor`` meets them: no ``state``, and the actor's recurrent states."""
+    env = make_env(env_id, num_envs=num_envs, seed=seed, **env_kwargs)
+    env.append_transform(RemovePrivilegedState())
+    env.append_transform(recurrent_primers(actor))
+    return env
 
 
 @torch.no_grad()
@@ -42,9 +50,7 @@ def evaluate(
             "eval_length": math.nan,
             "episodes": 0,
         }
-    env = make_env(env_id, num_envs=min(num_envs, episodes), seed=seed, **env_kwargs)
-    env.append_transform(RemovePrivilegedState())
-    env.append_transform(recurrent_primers(actor))
+    env = deployment_env(actor, env_id, num_envs=min(num_envs, episodes), seed=seed, **env_kwargs)
     returns, lengths = [], []
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     td = env.reset()
