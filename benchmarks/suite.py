@@ -5,9 +5,11 @@
     python benchmarks/suite.py --suite ablation
     python benchmarks/suite.py --suite a2c --report-only   # tables and curves from finished runs
 
-Runs go one after another in this process (the Ray sweep of issue 6 will spread them); each
-writes its own log dir ``<out>/<suite>/<game>/<method>/seed<k>``, and a run whose
-``summary.json`` exists is skipped, so a killed suite loses only the run in progress. The
+Runs go one after another in this process, seed by seed (so a partial suite covers every game);
+each writes its own log dir ``<out>/<suite>/<game>/<method>/seed<k>``, and a run whose
+``summary.json`` exists is skipped, so a killed suite loses only the run in progress. Several
+suite processes may share one ``--out``: each claims a run before starting it (a claim whose
+process is gone is taken over), so ``--threads 1`` in one process per core fills the machine. The
 report, ``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean
 training return of the last 100 episodes at the budget and the evaluation return without the
 state, each as mean +- standard error over seeds.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import traceback
 from pathlib import Path
@@ -81,13 +84,34 @@ def mean_se(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), se
 
 
+def _claim(log_dir: Path) -> bool:
+    """Claim a run for this process; False if another live process holds it."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    claim = log_dir / "claim.pid"
+    for _ in range(2):
+        try:
+            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(claim.read_text() or 0)
+                os.kill(pid, 0)  # alive: someone else runs it
+                return pid == os.getpid()
+            except (ValueError, ProcessLookupError, FileNotFoundError):
+                claim.unlink(missing_ok=True)  # a killed process's claim
+                continue
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        return True
+    return False
+
+
 def run_all(suite: str, games, methods, seeds, frames, out: Path, view: int) -> list[str]:
     defaults, _, _, overrides = SUITES[suite]
-    jobs = [(g, m, s) for g in games for m in methods for s in seeds]
+    jobs = [(g, m, s) for s in seeds for g in games for m in methods]
     failures = []
     for game, method, seed in tqdm(jobs, desc=f"suite {suite}", unit="run"):
         log_dir = out / suite / game / method / f"seed{seed}"
-        if (log_dir / "summary.json").is_file():
+        if (log_dir / "summary.json").is_file() or not _claim(log_dir):
             continue
         config = TrainConfig(
             **{
@@ -105,6 +129,8 @@ def run_all(suite: str, games, methods, seeds, frames, out: Path, view: int) -> 
             train(config.validate())
         except Exception:  # report and go on: one broken run must not stop the suite
             failures.append(f"{game} {method} seed {seed}:\n{traceback.format_exc()}")
+        finally:
+            (log_dir / "claim.pid").unlink(missing_ok=True)
     return failures
 
 
@@ -197,7 +223,14 @@ def main() -> None:
     parser.add_argument("--agent-view-size", type=int, default=3)
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument(
+        "--threads", type=int, default=0, help="torch threads (default: torch's choice)"
+    )
     args = parser.parse_args()
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     _, frames, games, overrides = SUITES[args.suite]
     games = args.games.split(",") if args.games else games
     methods = args.methods.split(",") if args.methods else list(overrides)
