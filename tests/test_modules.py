@@ -11,6 +11,7 @@ from torchrl_dcrl.modules import (
     GridEncoder,
     LinearDecay,
     ObservationEncoder,
+    RecordRecurrentStates,
     collector_policy,
     make_actor,
     make_history_critic,
@@ -70,6 +71,45 @@ def test_recurrent_pass_reproduces_what_the_collector_computed():
     )
     for key, value in sequence.items():
         torch.testing.assert_close(batch[key], value, atol=1e-5, rtol=1e-5, msg=key)
+
+
+def test_states_recorded_after_collection_equal_those_recorded_while_acting():
+    # the same envs and actor, collected twice: once with the critics' memory in the policy
+    # (TorchRL's LSTMModule stepping inside the collector), once with the actor alone and the
+    # states recorded per batch; three consecutive batches, so the carry-over is checked
+    env, actor, oracle, standard, policy = dcrl_setup(seed=3)
+    inside = Collector(env, policy, frames_per_batch=8 * 24, total_frames=8 * 24 * 3)
+    torch.manual_seed(11)
+    inside.set_seed(5)
+    expected = [b.clone() for b in inside]
+    inside.shutdown()
+    env2 = make_env(
+        "MiniGrid-DoorKey-5x5-v0", num_envs=8, agent_view_size=3, seed=3, max_episode_steps=20
+    )
+    env2.append_transform(recurrent_primers(actor))
+    after = Collector(env2, actor, frames_per_batch=8 * 24, total_frames=8 * 24 * 3)
+    torch.manual_seed(11)
+    after.set_seed(5)
+    record = RecordRecurrentStates(oracle, standard, None)
+    assert sorted(map(str, record.keys)) == sorted(
+        [k for k in HIDDEN_KEYS if not k.startswith("actor")]
+        + [str(("next", k)) for k in HIDDEN_KEYS if not k.startswith("actor")]
+    )
+    got = []
+    for batch in after:
+        assert "oracle_h" not in batch.keys()
+        got.append(record(batch.clone()))
+    after.shutdown()
+    assert len(got) == 3
+    for i, (want, have) in enumerate(zip(expected, got, strict=True)):
+        torch.testing.assert_close(have["action"], want["action"])  # the same trajectories
+        assert want["is_init"][:, 1:].any()
+        for key in record.keys:
+            torch.testing.assert_close(have[key], want[key], atol=1e-5, rtol=1e-5, msg=f"{i} {key}")
+    # a carried state is used: some batch starts mid-episode with a non-zero state
+    assert (got[1]["standard_h"][:, 0].abs().sum(-1) > 0).any()
+    with pytest.raises(ValueError, match="envs, time"):
+        record(got[0][:, 0])
 
 
 def test_hidden_states_are_zero_at_episode_starts_and_carried_otherwise():

@@ -1,6 +1,7 @@
 """Networks as TensorDict modules: encoders, the recurrent actor, the critics, Oracle Guiding."""
 
 from torchrl_dcrl.modules.encoders import GridEncoder, ImageEncoder, ObservationEncoder
+from torchrl_dcrl.modules.memory import RecordRecurrentStates
 from torchrl_dcrl.modules.networks import (
     collector_policy,
     make_actor,
@@ -23,6 +24,7 @@ __all__ = [
     "LinearDecay",
     "ObservationEncoder",
     "OracleGuidance",
+    "RecordRecurrentStates",
     "collector_policy",
     "make_actor",
     "make_history_critic",

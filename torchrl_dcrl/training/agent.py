@@ -11,6 +11,7 @@ from torchrl.modules import ProbabilisticActor
 from torchrl_dcrl.envs import make_env
 from torchrl_dcrl.modules import (
     OracleGuidance,
+    RecordRecurrentStates,
     collector_policy,
     make_actor,
     make_history_critic,
@@ -38,12 +39,17 @@ CRITICS = {
 
 @dataclass
 class Agent:
-    """The networks of one method, the policy to collect with, and its loss."""
+    """The networks of one method, the policy to collect with, and its loss.
+
+    The policy is the actor alone; ``memory`` writes the critics' recurrent states into each
+    collected batch before the advantages are computed.
+    """
 
     actor: ProbabilisticActor
     oracle_critic: TensorDictModuleBase | None
     standard_critic: TensorDictModuleBase | None
     policy: TensorDictSequential
+    memory: RecordRecurrentStates
     loss: DualCriticLoss
 
     @property
@@ -107,4 +113,5 @@ def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
         normalize_advantage=config.normalize_advantage,
     )
     loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
-    return Agent(actor, oracle, standard, collector_policy(actor, oracle, standard), loss)
+    memory = RecordRecurrentStates(oracle, standard)
+    return Agent(actor, oracle, standard, collector_policy(actor), memory, loss)
