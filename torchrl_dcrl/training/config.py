@@ -37,7 +37,20 @@ class TrainConfig:
     env: str = _help("environment id (MiniGrid-*, MiniWorld-*, popgym-*)", default="")
     algo: str = _help(f"method: one of {', '.join(ALGORITHMS)}", default="dcrl")
     objective: Literal["ppo", "a2c"] = _help("policy objective", default="ppo")
-    beta: float = _help("DCRL's weight of the standard critic, in [0, 1]", default=0.5)
+    beta: float = _help(
+        "DCRL's weight of the standard critic, in [0, 1] (with a linear or cosine schedule: "
+        "its start)",
+        default=0.5,
+    )
+    beta_schedule: Literal["constant", "linear", "cosine", "adaptive"] = _help(
+        "constant: --beta throughout; linear/cosine: from --beta to --beta-end over "
+        "--total-frames; adaptive: the minimum-variance weight of the two advantages per batch, "
+        "clipped to [--beta-min, --beta-max] (docs/algorithm.md). DCRL's clip stays on top",
+        default="constant",
+    )
+    beta_end: float = _help("final beta of a linear or cosine schedule", default=1.0)
+    beta_min: float = _help("adaptive beta: smallest value", default=0.0)
+    beta_max: float = _help("adaptive beta: largest value", default=1.0)
     total_frames: int = _help(
         "environment frames to train for (rounded up to whole batches)", default=200_000
     )
@@ -74,10 +87,17 @@ class TrainConfig:
     logger: Literal["csv", "tensorboard", "wandb"] = _help("metrics backend", default="csv")
     checkpoint_every: int = _help("updates between checkpoints", default=10)
     resume: str = _help("continue the run whose log dir this is", default="")
-    collector: Literal["single", "multi"] = _help(
-        "single: one process; multi: worker processes (MultiCollector)", default="single"
+    collector: Literal["single", "multi", "ray"] = _help(
+        "single: one process; multi: worker processes (MultiCollector); ray: remote workers "
+        "on a Ray cluster (RayCollector; needs the [distributed] extra)",
+        default="single",
     )
-    num_workers: int = _help("collector worker processes with --collector multi", default=2)
+    num_workers: int = _help("collector workers with --collector multi or ray", default=2)
+    ray_address: str = _help(
+        "--collector ray: the cluster to join (default: start a local one on loopback)",
+        default="",
+    )
+    threads: int = _help("torch threads of the learner (0: torch's default)", default=0)
     device: str = _help("torch device", default="cpu")
     progress: bool = _help("show a progress bar", default=True)
 
@@ -89,7 +109,22 @@ class TrainConfig:
             raise ConfigError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
         if self.objective not in ("ppo", "a2c"):
             raise ConfigError(f"--objective must be ppo or a2c, got {self.objective!r}")
-        for name in ("beta", "gamma", "lmbda", "guide_decay_fraction"):
+        if self.beta_schedule not in ("constant", "linear", "cosine", "adaptive"):
+            raise ConfigError(
+                "--beta-schedule must be constant, linear, cosine or adaptive, got "
+                f"{self.beta_schedule!r}"
+            )
+        if self.beta_min > self.beta_max:
+            raise ConfigError(f"--beta-min {self.beta_min} exceeds --beta-max {self.beta_max}")
+        for name in (
+            "beta",
+            "beta_end",
+            "beta_min",
+            "beta_max",
+            "gamma",
+            "lmbda",
+            "guide_decay_fraction",
+        ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {value}")
@@ -106,6 +141,8 @@ class TrainConfig:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
+        if self.threads < 0:
+            raise ConfigError(f"--threads must be >= 0, got {self.threads}")
         if self.eval_episodes < 0:
             raise ConfigError(f"--eval-episodes must be >= 0, got {self.eval_episodes}")
         if self.objective == "ppo" and self.steps_per_env % self.sequence_length:
@@ -115,7 +152,9 @@ class TrainConfig:
             )
         if self.lr <= 0 or self.clip_epsilon <= 0 or self.max_grad_norm <= 0:
             raise ConfigError("--lr, --clip-epsilon and --max-grad-norm must be > 0")
-        if self.collector == "multi" and self.num_envs % self.num_workers:
+        if self.collector == "ray":
+            require_ray("--collector ray")
+        if self.collector != "single" and self.num_envs % self.num_workers:
             raise ConfigError(
                 f"--num-envs {self.num_envs} must be a multiple of --num-workers {self.num_workers}"
             )
@@ -160,6 +199,17 @@ def a2c_defaults() -> dict[str, Any]:
 def env_kwargs(config: TrainConfig) -> dict[str, Any]:
     """The suite-specific ``make_env`` arguments of ``config`` (the view size, on MiniGrid)."""
     return {"agent_view_size": config.agent_view_size} if config.env.startswith("MiniGrid-") else {}
+
+
+def require_ray(what: str):
+    """Import Ray, or raise :class:`ConfigError` saying what to install for ``what``."""
+    try:
+        import ray
+    except ImportError as err:
+        raise ConfigError(
+            f"{what} needs Ray: pip install 'torchrl-dcrl[distributed]' (or pip install ray)"
+        ) from err
+    return ray
 
 
 def _flag(name: str) -> str:

@@ -49,6 +49,10 @@ IDENTITY = (
     "algo",
     "objective",
     "beta",
+    "beta_schedule",
+    "beta_end",
+    "beta_min",
+    "beta_max",
     "agent_view_size",
     "num_envs",
     "steps_per_env",
@@ -106,12 +110,28 @@ def _logger(config: TrainConfig, log_dir: Path):
 
 
 def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
-    if config.collector == "multi":
-        per_worker = config.num_envs // config.num_workers
-        makers = [
-            partial(_make_env, config, per_worker, seed + 1000 * w, agent.policy)
-            for w in range(config.num_workers)
-        ]
+    per_worker = config.num_envs // config.num_workers
+    makers = [
+        partial(_make_env, config, per_worker, seed + 1000 * w, agent.policy)
+        for w in range(config.num_workers)
+    ]
+    if config.collector == "ray":
+        from torchrl.collectors.distributed import RayCollector
+
+        from torchrl_dcrl.training.distributed import init_ray
+
+        init_ray(config.ray_address)
+        collector = RayCollector(
+            makers,
+            agent.policy,
+            frames_per_batch=config.frames_per_batch,
+            total_frames=total_frames,
+            sync=True,  # one batch of every worker per update, stacked in worker order
+            num_collectors=config.num_workers,
+            remote_configs={"num_cpus": 1, "num_gpus": 0, "memory": 2 * 1024**3},
+        )
+        collector.update_policy_weights_()  # the workers start from the learner's weights
+    elif config.collector == "multi":
         collector = MultiCollector(
             makers,
             agent.policy,
@@ -218,6 +238,8 @@ def setup(config: TrainConfig) -> dict[str, Any]:
     if config.resume:
         config, state = _resume_config(config)
     config.validate()
+    if config.threads:
+        torch.set_num_threads(config.threads)
     _seed_everything(config.seed)
     agent = build_agent(config)
     agent.loss.to(config.device)
@@ -290,17 +312,21 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         if agent.guided:
             set_keep_probability(agent.actor, schedule(frames))
         collector = _collector(config, agent, remaining, segment_seed)
+        agent.memory.reset()  # the reseeded envs start new episodes
         progress = _progress(config, frames)
         start = time.perf_counter()
         try:
             for batch in collector:
-                batch = _as_sequences(batch)
+                batch = agent.memory(_as_sequences(batch))
                 frames += batch.numel()
                 done = batch["next", "done"].squeeze(-1)
                 returns = batch["next", "episode_reward"][done].flatten().tolist()
                 lengths = batch["next", "step_count"][done].flatten().tolist()
                 recent.extend(returns)
                 recent_lengths.extend(lengths)
+                estimator = agent.loss.value_estimator
+                if hasattr(estimator, "set_frames"):
+                    estimator.set_frames(frames)  # what a beta schedule reads
                 metrics = update(agent, optimizer, batch, config)
                 updates += 1
                 if agent.guided:

@@ -1,0 +1,227 @@
+"""Sweeps on Ray and the Ray collector. The Ray tests share one local cluster (2 CPUs)."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from torchrl.modules import set_recurrent_mode
+
+from torchrl_dcrl.training import ConfigError, TrainConfig, a2c_defaults, train
+from torchrl_dcrl.training.agent import build_agent
+from torchrl_dcrl.training.loop import _as_sequences, _collector
+from torchrl_dcrl.training.sweep import (
+    SweepRun,
+    _checkpoint_returns,
+    make_grid,
+    parse_overrides,
+    run_sweep,
+)
+
+ROOT = Path(__file__).parents[1]
+ENV = "MiniGrid-Empty-Random-6x6-v0"
+BASE = {
+    **a2c_defaults(),
+    "num_envs": 4,
+    "hidden_size": 16,
+    "eval_episodes": 2,
+    "agent_view_size": 3,
+    "total_frames": 256,
+}
+
+
+def test_grid_orders_seeds_first_and_names_runs_by_cell():
+    runs = make_grid(["A", "B"], ["dcrl"], [0, 1], {"beta": [0.2, 0.8]})
+    assert [r.name for r in runs[:4]] == [
+        "A/dcrl/beta=0.2/seed0",
+        "A/dcrl/beta=0.8/seed0",
+        "B/dcrl/beta=0.2/seed0",
+        "B/dcrl/beta=0.8/seed0",
+    ]
+    assert len(runs) == 8 and {r.seed for r in runs[4:]} == {1}
+    config = runs[1].config(BASE, Path("/x"))
+    assert config.beta == 0.8 and config.seed == 0 and config.log_dir == "/x/A/dcrl/beta=0.8/seed0"
+    assert SweepRun("E", "dcrl", 3, label="beta1-5").name == "E/beta1-5/seed3"
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["betta=0.5"], "'betta'"),
+        (["beta"], "name=value"),
+        (["num_envs=four"], "--num-envs expects a int, got 'four'"),
+        (["normalize_advantage=maybe"], "normalize-advantage"),
+        (["beta="], "no value"),
+    ],
+)
+def test_bad_overrides_name_the_offender(items, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_overrides(items)
+
+
+def test_overrides_are_typed_by_the_config_field():
+    assert parse_overrides(["normalize-advantage=true", "lr=3e-4", "env=X"]) == {
+        "normalize_advantage": [True],
+        "lr": [0.0003],
+        "env": ["X"],
+    }
+
+
+def test_an_invalid_run_config_is_named_before_anything_runs(tmp_path):
+    runs = make_grid([ENV], ["dcrl"], [0], {"beta": [1.5]})
+    with pytest.raises(ConfigError, match=r"dcrl/beta=1.5/seed0: --beta must lie in \[0, 1\]"):
+        run_sweep(runs, BASE, tmp_path)
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_checkpoint_returns_average_each_window(tmp_path):
+    scalars = tmp_path / "metrics" / "scalars" / "train"
+    scalars.mkdir(parents=True)
+    rows = [(32, 1.0), (64, 3.0), (96, 5.0), (128, 7.0), (160, 9.0)]
+    (scalars / "episode_return.csv").write_text("".join(f"{s},{v}\n" for s, v in rows))
+    # checkpoints every 64 frames: windows (0, 64], (64, 128], then the rest
+    assert _checkpoint_returns(tmp_path, 64) == [[64, 2.0], [128, 6.0], [160, 9.0]]
+
+
+def test_without_ray_the_flags_say_what_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ConfigError, match=r"pip install 'torchrl-dcrl\[distributed\]'"):
+        TrainConfig(env=ENV, collector="ray").validate()
+    from torchrl_dcrl.training.distributed import init_ray
+
+    with pytest.raises(ConfigError, match="needs Ray"):
+        init_ray()
+    result = subprocess.run(
+        [sys.executable, "-c", "import sys; sys.modules['ray'] = None; "
+         "sys.argv = ['ppo_dcrl.py', '--collector', 'ray']; "
+         f"exec(open({str(ROOT / 'recipes' / 'ppo_dcrl.py')!r}).read())"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0 and "needs Ray" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    ray = pytest.importorskip("ray", reason="the [distributed] extra is not installed")
+    from torchrl_dcrl.training.distributed import init_ray
+
+    init_ray(num_cpus=2)
+    yield ray
+    ray.shutdown()
+
+
+def test_two_run_sweep_writes_its_table_and_a_rerun_redoes_nothing(ray_cluster, tmp_path):
+    runs = make_grid([ENV], ["dcrl", "uaac"], [0])
+    rows = run_sweep(runs, BASE, tmp_path, progress=False)
+    assert [(r["algo"], r["status"], r["attempts"]) for r in rows] == [
+        ("dcrl", "finished", 1),
+        ("uaac", "finished", 1),
+    ]
+    table = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert [t["algo"] for t in table] == ["dcrl", "uaac"]
+    for row, line in zip(rows, table, strict=True):
+        summary = json.loads((Path(row["log_dir"]) / "summary.json").read_text())
+        assert float(line["frames"]) == summary["frames"] == 256
+        assert float(line["train_return"]) == pytest.approx(summary["train_return"])
+        assert float(line["wall_s"]) > 0 and float(line["fps"]) > 0
+    stored = json.loads((tmp_path / "results.json").read_text())
+    assert stored[0]["checkpoint_returns"] and stored[0]["checkpoint_returns"][-1][0] <= 256
+    mtimes = [(Path(r["log_dir"]) / "summary.json").stat().st_mtime_ns for r in rows]
+    again = run_sweep(runs, BASE, tmp_path, progress=False)
+    assert [r["attempts"] for r in again] == [0, 0]  # read back, not rerun
+    assert mtimes == [(Path(r["log_dir"]) / "summary.json").stat().st_mtime_ns for r in rows]
+
+
+def test_a_failing_run_is_reported_and_retried_once(ray_cluster, tmp_path):
+    runs = [SweepRun("MiniGrid-NoSuchGame-v0", "dcrl", 0), SweepRun(ENV, "recurrent", 0)]
+    rows = run_sweep(runs, BASE, tmp_path, progress=False, retries=1)
+    bad, good = rows
+    assert bad["status"] == "failed" and bad["attempts"] == 2
+    assert "NoSuchGame" in bad["error"] and "Traceback" in bad["traceback"]
+    assert good["status"] == "finished"
+    table = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert table[0]["status"] == "failed" and "NoSuchGame" in table[0]["error"]
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
+    # the command line in its own process (its own local cluster), interrupted once the first
+    # run has finished while the second, longer one is in flight
+    cmd = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--envs", ENV,
+           "--algos", "recurrent,dcrl", "--seeds", "0", "--recipe", "a2c",
+           "--total-frames", "6144", "--set", "num_envs=4", "--set", "eval_episodes=2",
+           "--set", "checkpoint_every=4", "--cpus-per-run", "2", "--out", str(tmp_path),
+           "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    first = tmp_path / ENV / "recurrent" / "seed0" / "summary.json"
+    second = tmp_path / ENV / "dcrl" / "seed0"
+    deadline = time.time() + 400
+    while not (first.is_file() and (second / "checkpoint.pt").is_file()):
+        assert proc.poll() is None and time.time() < deadline, proc.stdout.read().decode()
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=120)
+    assert not (second / "summary.json").exists(), "the second run must have been cut short"
+    finished_at = first.stat().st_mtime_ns
+    rerun = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert first.stat().st_mtime_ns == finished_at  # not redone
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert [(r["algo"], r["status"], r["attempts"]) for r in rows] == [
+        ("recurrent", "finished", 0),
+        ("dcrl", "finished", 1),
+    ]
+    summary = json.loads((second / "summary.json").read_text())
+    assert summary["frames"] == 6144
+    assert summary["config"]["resume"] == str(second)  # continued from its checkpoint
+
+
+def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
+    # LavaGap: a random walk steps into the lava soon, so episodes restart inside the batches
+    config = TrainConfig(
+        **{
+            **BASE,
+            "env": "MiniGrid-LavaGapS5-v0",
+            "algo": "dcrl",
+            "log_dir": str(tmp_path),
+            "steps_per_env": 16,
+            "collector": "ray",
+        }
+    ).validate()
+    torch.manual_seed(0)
+    agent = build_agent(config)
+    batches = {}
+    for kind in ("ray", "single"):
+        config.collector = kind
+        collector = _collector(config, agent, 2 * config.frames_per_batch, seed=1)
+        batches[kind] = [agent.memory(_as_sequences(b.clone())) for b in collector]
+        collector.shutdown()
+        agent.memory.reset()
+    ray_batches, local = batches["ray"], batches["single"]
+    assert len(ray_batches) == 2 and ray_batches[0].shape == local[0].shape == (4, 16)
+    keys = lambda td: set(td.exclude("collector").keys(True, True))  # noqa: E731
+    assert keys(ray_batches[0]) == keys(local[0])
+    batch = torch.cat(ray_batches, 1)  # two consecutive batches of the same envs
+    starts = batch["is_init"].squeeze(-1)
+    assert starts[:, 0].all() and starts[:, 1:].any(), "episodes restart inside the batch"
+    for key in ("actor_h", "oracle_h", "standard_h"):
+        assert batch[key][starts].abs().max() == 0, key
+        assert batch[key][~starts].abs().sum(-1).gt(0).all(), key
+    with torch.no_grad(), set_recurrent_mode(True):
+        replay = agent.actor(batch.select(*agent.actor.in_keys).clone())
+    torch.testing.assert_close(replay["logits"], batch["logits"], atol=1e-5, rtol=1e-5)
+
+
+def test_training_with_the_ray_collector(ray_cluster, tmp_path):
+    config = TrainConfig(
+        env=ENV, **{**BASE, "algo": "dcrl", "log_dir": str(tmp_path)}, collector="ray"
+    )
+    summary = train(config.validate())
+    assert summary["frames"] == 256 and summary["updates"] == 8
+    assert (tmp_path / "summary.json").is_file()

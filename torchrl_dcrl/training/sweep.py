@@ -1,0 +1,307 @@
+"""Experiment sweeps on Ray: a grid of (env, algo, seed, overrides), each one a recipe run.
+
+Every run is a Ray task that calls :func:`~torchrl_dcrl.training.train` in a fresh worker
+process with its own log dir (``<out>/<env>/<algo>[/<overrides>]/seed<k>``). Results are
+gathered into ``<out>/results.csv`` and ``<out>/results.json`` as runs finish. A run whose
+``summary.json`` exists is not run again, and a run killed mid-way resumes from its last
+checkpoint, so a killed sweep loses at most ``--checkpoint-every`` updates per run in flight.
+A run that raises is reported with its error and retried once (from its checkpoint).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import time
+import traceback
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from torchrl_dcrl.training.config import ConfigError, TrainConfig, _flag
+
+__all__ = ["SweepRun", "make_grid", "parse_overrides", "run_sweep"]
+
+#: The columns of results.csv (results.json also holds the per-checkpoint returns and errors).
+COLUMNS = [
+    "env",
+    "algo",
+    "seed",
+    "overrides",
+    "status",
+    "attempts",
+    "frames",
+    "wall_s",
+    "fps",
+    "train_return",
+    "eval_return",
+    "eval_success_rate",
+    "error",
+    "log_dir",
+]
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One cell of a sweep: a method on an env with one seed and optional overrides.
+
+    Examples:
+        >>> run = SweepRun("MiniGrid-DoorKey-5x5-v0", "dcrl", 0, (("beta", 0.2),))
+        >>> run.name
+        'MiniGrid-DoorKey-5x5-v0/dcrl/beta=0.2/seed0'
+    """
+
+    env: str
+    algo: str
+    seed: int
+    overrides: tuple[tuple[str, Any], ...] = ()
+    label: str = field(default="", compare=False)
+
+    @property
+    def name(self) -> str:
+        """The run's path below the sweep's output dir."""
+        method = self.label or self.algo
+        if self.overrides and not self.label:
+            method += "/" + ",".join(f"{k}={v}" for k, v in self.overrides)
+        return f"{self.env}/{method}/seed{self.seed}"
+
+    def config(self, base: dict[str, Any], out: Path) -> TrainConfig:
+        """The run's validated :class:`TrainConfig`: ``base``, then the cell, then overrides."""
+        values = {**base, "env": self.env, "algo": self.algo, "seed": self.seed}
+        values.update(dict(self.overrides))
+        values.update(log_dir=str(out / self.name), progress=False)
+        try:
+            return TrainConfig(**values).validate()
+        except ConfigError as err:
+            raise ConfigError(f"{self.name}: {err}") from err
+
+
+def _coerce(name: str, text: str) -> Any:
+    kinds = {f.name: str(f.type) for f in fields(TrainConfig)}
+    if name not in kinds:
+        raise ConfigError(
+            f"unknown option {name!r} in an override (see recipes/ppo_dcrl.py --help)"
+        )
+    kind = kinds[name]
+    try:
+        if kind == "int":
+            return int(text)
+        if kind == "float":
+            return float(text)
+        if kind == "bool":
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1")
+    except ValueError:
+        raise ConfigError(f"--{_flag(name)} expects a {kind}, got {text!r}") from None
+    return text
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, list[Any]]:
+    """``["beta=0.2,0.5", "lr=3e-4"]`` -> ``{"beta": [0.2, 0.5], "lr": [0.0003]}``.
+
+    Names are config fields (``agent_view_size`` or ``agent-view-size``); values are typed by
+    the field. A bad name or value raises :class:`ConfigError` naming it.
+
+    Examples:
+        >>> parse_overrides(["beta=0.2,0.5", "agent-view-size=5"])
+        {'beta': [0.2, 0.5], 'agent_view_size': [5]}
+    """
+    out: dict[str, list[Any]] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"an override is name=value[,value...], got {item!r}")
+        name, values = item.split("=", 1)
+        name = name.strip().lstrip("-").replace("-", "_")
+        out[name] = [_coerce(name, v.strip()) for v in values.split(",") if v.strip()]
+        if not out[name]:
+            raise ConfigError(f"override {name!r} has no value")
+    return out
+
+
+def make_grid(
+    envs: Sequence[str],
+    algos: Sequence[str],
+    seeds: Sequence[int],
+    grid: dict[str, list[Any]] | None = None,
+) -> list[SweepRun]:
+    """Every (env, algo, override combination, seed), seeds outermost.
+
+    Seeds go last in the nesting of the names but first in the order, so that a sweep cut
+    short has one seed of every cell rather than every seed of a few.
+
+    Examples:
+        >>> [r.name for r in make_grid(["E"], ["dcrl", "uaac"], [0, 1])]
+        ['E/dcrl/seed0', 'E/uaac/seed0', 'E/dcrl/seed1', 'E/uaac/seed1']
+    """
+    grid = grid or {}
+    combos = [tuple(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
+    return [
+        SweepRun(env, algo, seed, combo)
+        for seed in seeds
+        for env in envs
+        for algo in algos
+        for combo in combos
+    ]
+
+
+def _checkpoint_returns(log_dir: Path, every_frames: int) -> list[list[float]]:
+    """Mean training return between consecutive checkpoints: ``[[frames, return], ...]``."""
+    from torchrl_dcrl.training.plotting import read_scalar
+
+    steps, values = read_scalar(log_dir / "metrics" / "scalars", "train/episode_return")
+    out, window, edge = [], [], every_frames
+    for step, value in zip(steps, values, strict=True):
+        while step > edge:
+            if window:
+                out.append([edge, sum(window) / len(window)])
+            window, edge = [], edge + every_frames
+        window.append(value)
+    if window:
+        out.append([steps[-1], sum(window) / len(window)])
+    return out
+
+
+def execute(config: dict[str, Any], threads: int) -> dict[str, Any]:
+    """Run (or resume, if it has a checkpoint) one training run; what a sweep task runs."""
+    import torch
+
+    from torchrl_dcrl.training.loop import train
+
+    torch.set_num_threads(max(1, threads))
+    config = TrainConfig(**config)
+    if (Path(config.log_dir) / "checkpoint.pt").is_file():
+        config.resume = config.log_dir  # a killed or failed attempt continues where it stopped
+    summary = train(config)
+    return {k: v for k, v in summary.items() if k != "config"}
+
+
+def _row(run: SweepRun, config: TrainConfig, status: str, attempts: int, summary=None, error=""):
+    summary = summary or {}
+    row = {
+        "env": run.env,
+        "algo": run.algo,
+        "seed": run.seed,
+        "overrides": ",".join(f"{k}={v}" for k, v in run.overrides),
+        "status": status,
+        "attempts": attempts,
+        "error": error.strip().splitlines()[-1] if error else "",
+        "log_dir": config.log_dir,
+    }
+    for key in ("frames", "wall_s", "fps", "train_return", "eval_return", "eval_success_rate"):
+        row[key] = summary.get(key, math.nan)
+    log_dir = Path(config.log_dir)
+    every = config.checkpoint_every * config.frames_per_batch
+    row["checkpoint_returns"] = _checkpoint_returns(log_dir, every) if summary else []
+    row["traceback"] = error
+    return row
+
+
+def _write(rows: dict[SweepRun, dict], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    ordered = list(rows.values())
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(ordered, indent=2, default=str) + "\n")
+    tmp.replace(out / "results.json")
+    tmp = out / "results.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(ordered)
+    tmp.replace(out / "results.csv")
+
+
+def run_sweep(
+    runs: Sequence[SweepRun],
+    base: dict[str, Any],
+    out: str | Path,
+    *,
+    address: str = "",
+    cpus_per_run: int = 1,
+    retries: int = 1,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run ``runs`` as Ray tasks (finished ones are read back, not rerun) and tabulate them.
+
+    Args:
+        runs: the cells, e.g. from :func:`make_grid`.
+        base: config values every run starts from (e.g. ``ppo_defaults()``).
+        out: the sweep's directory; runs log below it, the table is written in it.
+        address: a Ray cluster to join; empty starts a local one sized to this machine.
+        cpus_per_run: CPUs (and torch threads) each run reserves.
+        retries: how many times a failed run is tried again.
+        progress: show a progress bar over runs.
+
+    Returns:
+        One row per run (the content of ``results.json``), in the order of ``runs``.
+
+    Raises:
+        ConfigError: a run's config is invalid (named), or Ray is missing.
+    """
+    out = Path(out)
+    configs = {run: run.config(base, out) for run in runs}  # every config checked up front
+    rows: dict[SweepRun, dict] = {}
+    todo = []
+    for run, config in configs.items():
+        summary_path = Path(config.log_dir) / "summary.json"
+        if summary_path.is_file():
+            summary = json.loads(summary_path.read_text())
+            rows[run] = _row(run, config, "finished", 0, summary)
+        else:
+            rows[run] = _row(run, config, "pending", 0)
+            todo.append(run)
+    _write(rows, out)
+    if not todo:
+        return list(rows.values())
+
+    from tqdm import tqdm
+
+    from torchrl_dcrl.training.distributed import init_ray
+
+    ray = init_ray(address)
+    task = ray.remote(num_cpus=cpus_per_run, max_calls=1, max_retries=0)(execute)
+    attempts = dict.fromkeys(todo, 0)
+    pending: dict[Any, SweepRun] = {}
+
+    def submit(run: SweepRun) -> None:
+        attempts[run] += 1
+        config = dataclasses.asdict(configs[run])
+        pending[task.remote(config, cpus_per_run)] = run
+        rows[run].update(status="running", attempts=attempts[run])
+
+    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", disable=not progress)
+    start = time.perf_counter()
+    try:
+        for run in todo:
+            submit(run)
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            run = pending.pop(ref)
+            try:
+                summary = ray.get(ref)
+            except Exception as err:  # the task raised (or its worker died): report, retry once
+                error = getattr(err, "traceback_str", None) or traceback.format_exc()
+                rows[run] = _row(run, configs[run], "failed", attempts[run], error=error)
+                bar.write(f"failed (attempt {attempts[run]}): {run.name}: {rows[run]['error']}")
+                if attempts[run] <= retries:
+                    submit(run)
+            else:
+                rows[run] = _row(run, configs[run], "finished", attempts[run], summary)
+                bar.update(1)
+                bar.set_postfix(last=f"{run.name} {summary['train_return']:.2f}")
+            _write(rows, out)
+    finally:
+        bar.close()
+        for ref in pending:  # interrupted: the runs in flight resume from their checkpoints
+            ray.cancel(ref, force=True)
+        _write(rows, out)
+    failed = sum(r["status"] == "failed" for r in rows.values())
+    print(
+        f"sweep: {len(runs) - failed}/{len(runs)} runs finished "
+        f"({len(todo)} run now, {time.perf_counter() - start:.0f} s); table in {out}/results.csv"
+    )
+    return list(rows.values())
