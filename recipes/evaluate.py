@@ -15,36 +15,13 @@ from pathlib import Path
 import torch
 
 from torchrl_dcrl.envs import simulator_of
-from torchrl_dcrl.modules import set_keep_probability
-from torchrl_dcrl.training import (
-    CheckpointError,
-    TrainConfig,
-    build_agent,
-    env_kwargs,
-    evaluate,
-    load_checkpoint,
-)
-from torchrl_dcrl.training.evaluation import deployment_env
+from torchrl_dcrl.training import CheckpointError, env_kwargs, evaluate
+from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
 
 
 class OneLineParser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def load_actor(run_dir: str):
-    state = load_checkpoint(run_dir)
-    config = TrainConfig(**state["config"])
-    agent = build_agent(config)
-    try:
-        agent.loss.load_state_dict(state["loss"])
-    except RuntimeError as err:
-        raise CheckpointError(
-            f"the checkpoint in {run_dir} does not fit its config ({err})"
-        ) from err
-    if agent.guided:
-        set_keep_probability(agent.actor, 0.0)
-    return agent.actor.eval(), config, state
 
 
 def _frame(env, config):
@@ -86,7 +63,7 @@ def main(argv=None) -> int:
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     try:
-        actor, config, state = load_actor(args.run_dir)
+        actor, config, state = load_trained_actor(args.run_dir)
     except (CheckpointError, ValueError, KeyError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2

@@ -7,10 +7,22 @@ from torchrl_dcrl.objectives.functional import (
     generalized_advantage_estimate,
 )
 from torchrl_dcrl.objectives.loss import DualCriticLoss
+from torchrl_dcrl.objectives.schedules import (
+    AdaptiveBeta,
+    BetaSchedule,
+    ConstantBeta,
+    CosineBeta,
+    LinearBeta,
+)
 from torchrl_dcrl.objectives.value import CRITICS, DualGAE, critic_values
 
 __all__ = [
     "CRITICS",
+    "AdaptiveBeta",
+    "BetaSchedule",
+    "ConstantBeta",
+    "CosineBeta",
+    "LinearBeta",
     "DualAdvantage",
     "DualCriticLoss",
     "DualGAE",

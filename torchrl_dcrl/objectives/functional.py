@@ -12,6 +12,7 @@ that is done but not terminated (a truncation) still bootstraps from its next va
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -182,7 +183,7 @@ def dual_value(
 def dual_generalized_advantage_estimate(
     gamma: Scalar,
     lmbda: Scalar,
-    beta: Scalar,
+    beta: Scalar | Callable[[torch.Tensor, torch.Tensor], Scalar],
     oracle_value: torch.Tensor,
     next_oracle_value: torch.Tensor,
     standard_value: torch.Tensor,
@@ -208,7 +209,10 @@ def dual_generalized_advantage_estimate(
         gamma: discount in [0, 1].
         lmbda: GAE lambda in [0, 1].
         beta: weight of the standard critic in [0, 1]; a float or a tensor broadcastable to
-            the inputs (e.g. one beta per environment).
+            the inputs (e.g. one beta per environment), or a function of
+            ``(A_orc, A_std)`` returning one (an adaptive rule, e.g.
+            :class:`~torchrl_dcrl.objectives.schedules.AdaptiveBeta`), which sees the batch's
+            two advantages before the clip.
         oracle_value: ``V(h_t, s_t)``.
         next_oracle_value: ``V(h_{t+1}, s_{t+1})``.
         standard_value: ``V(h_t)``.
@@ -244,7 +248,8 @@ def dual_generalized_advantage_estimate(
     """
     check_unit_interval("gamma", gamma)
     check_unit_interval("lmbda", lmbda)
-    check_unit_interval("beta", beta)
+    if not callable(beta):
+        check_unit_interval("beta", beta)
     check_inputs(
         time_dim,
         reward=reward,
@@ -268,6 +273,9 @@ def dual_generalized_advantage_estimate(
         terminated,
         time_dim=time_dim,
     )
+    if callable(beta):
+        beta = beta(oracle_advantage, standard_advantage)
+        check_unit_interval("beta returned by the rule", beta)
     beta_t = dual_beta(beta, standard_advantage, clip_beta)
     advantage = (1 - beta_t) * oracle_advantage + beta_t * standard_advantage
     return DualAdvantage(

@@ -14,6 +14,7 @@ from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_dcrl.objectives.functional import check_unit_interval
+from torchrl_dcrl.objectives.schedules import BetaSchedule
 from torchrl_dcrl.objectives.value import CRITICS, DualGAE
 
 __all__ = ["DualCriticLoss"]
@@ -143,7 +144,7 @@ class DualCriticLoss(LossModule):
         oracle_critic_network: TensorDictModuleBase | None = None,
         standard_critic_network: TensorDictModuleBase | None = None,
         *,
-        beta: float = 0.5,
+        beta: float | BetaSchedule = 0.5,
         clip_beta: bool = True,
         objective: Literal["ppo", "a2c"] = "ppo",
         clip_epsilon: float = 0.2,
@@ -168,7 +169,8 @@ class DualCriticLoss(LossModule):
             )
         if reduction not in ("mean", "sum", "none"):
             raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
-        check_unit_interval("beta", beta)
+        if not isinstance(beta, BetaSchedule):
+            check_unit_interval("beta", beta)
         if not clip_epsilon > 0:
             raise ValueError(f"clip_epsilon must be > 0, got {clip_epsilon}")
         super().__init__()
@@ -211,6 +213,8 @@ class DualCriticLoss(LossModule):
     def out_keys(self) -> list[str]:
         """The loss terms and diagnostics ``forward`` returns."""
         out = ["loss_objective", "loss_entropy", "entropy", "beta_applied_fraction", "beta_mean"]
+        if len(self.critics) == 2:
+            out.append("beta")
         for critic in self.critics:
             out += [f"loss_critic_{critic}", f"explained_variance_{critic}"]
         if self.objective == "ppo":
@@ -336,6 +340,9 @@ class DualCriticLoss(LossModule):
         if beta is not None:
             out["beta_applied_fraction"] = (beta > 0).float().mean()
             out["beta_mean"] = beta.float().mean()
+        base = getattr(getattr(self, "_value_estimator", None), "beta", None)
+        if isinstance(base, torch.Tensor) and len(self.critics) == 2:
+            out["beta"] = base.detach().float().clone()  # the base beta in use, before the clip
         for critic in self.critics:
             loss, ev = self._critic_loss(critic, tensordict)
             out[f"loss_critic_{critic}"] = loss

@@ -18,6 +18,7 @@ from torchrl_dcrl.objectives.functional import (
     dual_generalized_advantage_estimate,
     generalized_advantage_estimate,
 )
+from torchrl_dcrl.objectives.schedules import BetaSchedule
 
 __all__ = ["CRITICS", "DualGAE"]
 
@@ -182,7 +183,7 @@ class DualGAE(ValueEstimatorBase):
         *,
         gamma: float | torch.Tensor,
         lmbda: float | torch.Tensor,
-        beta: float | torch.Tensor = 0.5,
+        beta: float | torch.Tensor | BetaSchedule = 0.5,
         clip_beta: bool = True,
         oracle_value_network: TensorDictModuleBase | None = None,
         standard_value_network: TensorDictModuleBase | None = None,
@@ -206,18 +207,39 @@ class DualGAE(ValueEstimatorBase):
         # Held outside the module tree, as TorchRL's estimators do: the loss owns the weights.
         self.__dict__["oracle_value_network"] = oracle_value_network
         self.__dict__["standard_value_network"] = standard_value_network
+        self.schedule = beta if isinstance(beta, BetaSchedule) else None
+        if self.schedule is not None:
+            beta = float(self.schedule.value)
         check_unit_interval("gamma", gamma)
         check_unit_interval("lmbda", lmbda)
         check_unit_interval("beta", beta)
         for name, value in (("gamma", gamma), ("lmbda", lmbda), ("beta", beta)):
             self.register_buffer(name, torch.as_tensor(value, dtype=torch.float32, device=device))
+        self.register_buffer("frames", torch.zeros((), dtype=torch.int64, device=device))
         self.clip_beta = bool(clip_beta)
         self.time_dim = time_dim
 
     def set_beta(self, beta: float | torch.Tensor) -> None:
-        """Change beta in place (for schedules); raises ``ValueError`` outside [0, 1]."""
+        """Change beta in place (by hand; see ``beta=BetaSchedule`` for schedules).
+
+        Raises:
+            ValueError: ``beta`` outside [0, 1], or the estimator follows a schedule.
+        """
+        if self.schedule is not None:
+            raise ValueError("this DualGAE follows a beta schedule; set_beta would be overwritten")
         check_unit_interval("beta", beta)
         self.beta.copy_(torch.as_tensor(beta))
+
+    def set_frames(self, frames: int) -> None:
+        """Tell a scheduled beta how many frames have been collected (call once per batch)."""
+        if frames < 0:
+            raise ValueError(f"frames must be >= 0, got {frames}")
+        self.frames.fill_(int(frames))
+
+    def _scheduled_beta(self, oracle_advantage: torch.Tensor, standard_advantage: torch.Tensor):
+        beta = self.schedule(int(self.frames), oracle_advantage, standard_advantage)
+        self.beta.fill_(beta)
+        return self.beta
 
     @classmethod
     def for_loss(cls, loss_module, **hyperparams) -> DualGAE:
@@ -302,7 +324,7 @@ class DualGAE(ValueEstimatorBase):
                 out = dual_generalized_advantage_estimate(
                     self.gamma,
                     self.lmbda,
-                    self.beta,
+                    self.beta if self.schedule is None else self._scheduled_beta,
                     *values["oracle"],
                     *values["standard"],
                     reward,

@@ -20,10 +20,17 @@ from torchrl_dcrl.modules import (
     make_state_critic,
     observation_keys,
 )
-from torchrl_dcrl.objectives import DualCriticLoss
+from torchrl_dcrl.objectives import (
+    AdaptiveBeta,
+    BetaSchedule,
+    ConstantBeta,
+    CosineBeta,
+    DualCriticLoss,
+    LinearBeta,
+)
 from torchrl_dcrl.training.config import TrainConfig, env_kwargs
 
-__all__ = ["Agent", "build_agent"]
+__all__ = ["Agent", "beta_schedule", "build_agent"]
 
 #: algorithm -> (oracle slot, standard slot): "hs" is V(h, s), "h" is V(h), "s" is V(s).
 CRITICS = {
@@ -73,6 +80,18 @@ def _critic(kind: str | None, slot: str, spec, keys, hidden: int):
     return make_state_critic(spec, value_key=value_key, embedding=hidden, name=f"{slot}_state")
 
 
+def beta_schedule(config: TrainConfig) -> BetaSchedule:
+    """The beta schedule of ``config`` (``--beta-schedule`` and its flags)."""
+    if config.beta_schedule == "linear":
+        return LinearBeta(config.beta, config.beta_end, config.total_frames)
+    if config.beta_schedule == "cosine":
+        return CosineBeta(config.beta, config.beta_end, config.total_frames)
+    if config.beta_schedule == "adaptive":
+        initial = min(config.beta_max, max(config.beta_min, config.beta))
+        return AdaptiveBeta(config.beta_min, config.beta_max, initial=initial)
+    return ConstantBeta(config.beta)
+
+
 def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
     """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
 
@@ -103,7 +122,7 @@ def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
         actor,
         oracle,
         standard,
-        beta=config.beta,
+        beta=beta_schedule(config) if config.beta_schedule != "constant" else config.beta,
         clip_beta=config.algo != "dcrl_noclip",
         objective=config.objective,
         clip_epsilon=config.clip_epsilon,

@@ -10,7 +10,35 @@ from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl_dcrl.envs import RemovePrivilegedState, make_env
 from torchrl_dcrl.modules import recurrent_primers
 
-__all__ = ["deployment_env", "evaluate"]
+__all__ = ["deployment_env", "evaluate", "load_trained_actor"]
+
+
+def load_trained_actor(run_dir: str):
+    """The actor of a run's checkpoint, ready to deploy: ``(actor, config, checkpoint)``.
+
+    Oracle Guiding's keep-probability is set to 0, so the actor never reads the state.
+
+    Raises:
+        CheckpointError: no readable checkpoint in ``run_dir``, or one that does not fit its
+            own config.
+    """
+    from torchrl_dcrl.modules import set_keep_probability
+    from torchrl_dcrl.training.agent import build_agent
+    from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
+    from torchrl_dcrl.training.config import TrainConfig
+
+    state = load_checkpoint(run_dir)
+    config = TrainConfig(**state["config"])
+    agent = build_agent(config)
+    try:
+        agent.loss.load_state_dict(state["loss"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"the checkpoint in {run_dir} does not fit its config ({err})"
+        ) from err
+    if agent.guided:
+        set_keep_probability(agent.actor, 0.0)
+    return agent.actor.eval(), config, state
 
 
 def deployment_env(actor: torch.nn.Module, env_id: str, *, num_envs: int, seed: int, **env_kwargs):

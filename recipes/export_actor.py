@@ -1,0 +1,63 @@
+"""Export a trained run's actor alone (no critic, no state) as a torch.export program.
+
+    python recipes/export_actor.py runs/ppo_dcrl --out actor.pt2
+
+Then, anywhere with torch (TorchRL is not needed to run it):
+
+    from torchrl_dcrl.deploy import load_actor
+    policy = load_actor("actor.pt2")
+    action = policy.act(observation=obs, direction=direction)   # greedy, [B]
+
+The script checks the export: both actors play the same envs (without the state) for
+``--check-steps`` steps, and the exported one must choose the training actor's actions.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+from torchrl.envs import ExplorationType, set_exploration_type
+
+from torchrl_dcrl.deploy import export_actor, load_actor
+from torchrl_dcrl.training import CheckpointError, env_kwargs
+from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def main(argv=None) -> int:
+    parser = OneLineParser(prog="export_actor.py", description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", help="log dir of a run (holds checkpoint.pt)")
+    parser.add_argument("--out", default="", help="output file (default: <run_dir>/actor.pt2)")
+    parser.add_argument("--check-steps", type=int, default=100)
+    args = parser.parse_args(argv)
+    try:
+        actor, config, _ = load_trained_actor(args.run_dir)
+    except (CheckpointError, ValueError, KeyError) as err:
+        print(f"export_actor.py: error: {err}", file=sys.stderr)
+        return 2
+    env = deployment_env(actor, config.env, num_envs=4, seed=config.seed, **env_kwargs(config))
+    out = Path(args.out or Path(args.run_dir) / "actor.pt2")
+    export_actor(actor, out, env.reset())
+    deployed = load_actor(out)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(args.check_steps, actor, break_when_any_done=False)
+    for t in range(rollout.shape[1]):
+        step = rollout[:, t].select(*deployed.observation_keys, "is_init").clone()
+        if not torch.equal(deployed(step)["action"], rollout[:, t]["action"].long()):
+            print(f"export_actor.py: error: the export differs at step {t}", file=sys.stderr)
+            return 1
+    print(
+        f"exported the {config.algo} actor of {args.run_dir} to {out} "
+        f"({out.stat().st_size / 1024:.0f} KiB); it matches the training actor on "
+        f"{args.check_steps} steps of 4 envs without the state"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
