@@ -54,7 +54,11 @@ SUITES = {
         a2c_defaults,
         100_000,
         A2C_GAMES,
-        {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
+        {
+            **{a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
+            # issue 7: the adaptive beta against the constant 1/2 of "dcrl", same seeds/frames
+            "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+        },
     ),
     "ppo": (
         ppo_defaults,
@@ -70,6 +74,7 @@ SUITES = {
             **{n: {"algo": "dcrl", "beta": b} for n, b in BETAS.items()},
             "dcrl_noclip": {"algo": "dcrl_noclip"},
             "dcrl_state": {"algo": "dcrl_state"},
+            "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
         },
     ),
 }
