@@ -1,109 +1,32 @@
 """T1 and T2 of DCRL.md on the Tiger POMDP, where beliefs and values are exact.
 
 ``V(h, s)`` is computed by a recursion over (history, state) that never looks at the belief;
-``V(h)`` by a recursion over histories through the exact Bayes belief. That the two agree in
-expectation (T1) is therefore a real check of both, and of the dual advantage built on them.
+``V(h)`` by a recursion over histories through the exact Bayes belief
+(``torchrl_dcrl.diagnostics.tiger``). That the two agree in expectation (T1) is therefore a real
+check of both, and of the dual advantage built on them.
 """
 
-from functools import cache
 from itertools import product
-from math import exp
 
 import pytest
 import torch
 
+from torchrl_dcrl.diagnostics.tiger import (
+    ACTIONS,
+    GAMMA,
+    HORIZON,
+    OBSERVATIONS,
+    STATES,
+    belief,
+    histories,
+    history_q,
+    history_value,
+    observation,
+    oracle_value,
+    reward,
+    transition,
+)
 from torchrl_dcrl.objectives.functional import dual_generalized_advantage_estimate, dual_value
-
-GAMMA, HORIZON = 0.9, 3
-LISTEN, OPEN_LEFT, OPEN_RIGHT = 0, 1, 2
-STATES, ACTIONS, OBSERVATIONS = (0, 1), (0, 1, 2), (0, 1)  # state 0: tiger behind the left door
-
-
-def reward(s, a):
-    if a == LISTEN:
-        return -1.0
-    tiger_door = OPEN_LEFT if s == 0 else OPEN_RIGHT
-    return -100.0 if a == tiger_door else 10.0
-
-
-def transition(s_next, s, a):
-    return float(s_next == s) if a == LISTEN else 0.5
-
-
-def observation(o, s_next, a):
-    if a != LISTEN:
-        return 0.5
-    return 0.85 if o == s_next else 0.15
-
-
-def policy(a, history):
-    """A history-dependent stochastic policy: open the door away from the heard tiger."""
-    evidence = sum(1 if o == 0 else -1 for (act, o) in history if act == LISTEN)
-    logits = [1.0, -1.0 - 0.8 * evidence, -1.0 + 0.8 * evidence]
-    z = sum(exp(x) for x in logits)
-    return exp(logits[a]) / z
-
-
-@cache
-def belief(history):
-    b = [0.5, 0.5]
-    for a, o in history:
-        b = [
-            observation(o, s2, a) * sum(transition(s2, s, a) * b[s] for s in STATES)
-            for s2 in STATES
-        ]
-        z = sum(b)
-        b = [x / z for x in b]
-    return tuple(b)
-
-
-@cache
-def oracle_value(history, s, steps):
-    """V(h, s), by recursion over (history, state) only."""
-    if steps == 0:
-        return 0.0
-    total = 0.0
-    for a in ACTIONS:
-        future = sum(
-            transition(s2, s, a)
-            * observation(o, s2, a)
-            * oracle_value(history + ((a, o),), s2, steps - 1)
-            for s2, o in product(STATES, OBSERVATIONS)
-        )
-        total += policy(a, history) * (reward(s, a) + GAMMA * future)
-    return total
-
-
-def observation_probability(o, history, a):
-    b = belief(history)
-    return sum(
-        b[s] * transition(s2, s, a) * observation(o, s2, a) for s, s2 in product(STATES, STATES)
-    )
-
-
-@cache
-def history_q(history, a, steps):
-    b = belief(history)
-    future = sum(
-        observation_probability(o, history, a) * history_value(history + ((a, o),), steps - 1)
-        for o in OBSERVATIONS
-    )
-    return sum(b[s] * reward(s, a) for s in STATES) + GAMMA * future
-
-
-@cache
-def history_value(history, steps):
-    """V(h), by recursion over histories through the belief."""
-    if steps == 0:
-        return 0.0
-    return sum(policy(a, history) * history_q(history, a, steps) for a in ACTIONS)
-
-
-def histories(max_len):
-    out = [()]
-    for n in range(1, max_len + 1):
-        out += [tuple(pairs) for pairs in product(product(ACTIONS, OBSERVATIONS), repeat=n)]
-    return out
 
 
 def spread(history, values):

@@ -215,7 +215,10 @@ class DualGAE(ValueEstimatorBase):
         check_unit_interval("beta", beta)
         for name, value in (("gamma", gamma), ("lmbda", lmbda), ("beta", beta)):
             self.register_buffer(name, torch.as_tensor(value, dtype=torch.float32, device=device))
-        self.register_buffer("frames", torch.zeros((), dtype=torch.int64, device=device))
+        # not persistent: the loop sets it before every batch, and checkpoints stay loadable
+        self.register_buffer(
+            "frames", torch.zeros((), dtype=torch.int64, device=device), persistent=False
+        )
         self.clip_beta = bool(clip_beta)
         self.time_dim = time_dim
 

@@ -1,0 +1,62 @@
+"""The paper's Figure 9: the spread of V(h, s), V_dual(h, s) and V(h) over the states of a history.
+
+    python benchmarks/variance_fig9.py RUN_DIR [--histories 8] [--out docs/results]
+
+RUN_DIR is a DCRL run on MiniGrid-Empty-Random-6x6 with a 3x3 view, e.g.
+``python recipes/a2c_dcrl.py --env MiniGrid-Empty-Random-6x6-v0 --log-dir runs/empty``. The
+states consistent with each history are found by enumerating the agent's start (the only hidden
+variable of Empty grids) and replaying the history. Writes ``fig9_minigrid.png`` and, from the
+Tiger POMDP's exact values, ``fig9_tiger.png``; prints per history Var[V(h,s)], Var[V_dual],
+their ratio next to (1 - beta)^2, and the gap E[V(h,s)] - V(h) (zero for exact critics, T1).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from torchrl_dcrl.diagnostics import minigrid_spreads, plot_value_violins, tiger_spreads
+
+
+def table(spreads) -> str:
+    lines = [
+        "| history | states | V(h) | E[V(h,s)] - V(h) | Var V(h,s) | Var V_dual | ratio "
+        "| (1-beta)^2 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in spreads:
+        lines.append(
+            f"| {s.label} | {len(s.oracle_values)} | {s.history_value:.3f} | "
+            f"{s.oracle_mean - s.history_value:+.4f} | {s.oracle_var:.5f} | {s.dual_var:.5f} | "
+            f"{s.ratio:.4f} | {(1 - s.beta) ** 2:.4f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", help="a dcrl run on an Empty MiniGrid")
+    parser.add_argument("--histories", type=int, default=8, help="histories plotted")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes searched for them")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="docs/results")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    spreads = minigrid_spreads(
+        args.run_dir, histories=args.histories, episodes=args.episodes, seed=args.seed
+    )
+    plot_value_violins(
+        spreads,
+        out / "fig9_minigrid.png",
+        f"values over the states consistent with h ({args.run_dir})",
+    )
+    print(f"MiniGrid ({args.run_dir}):\n{table(spreads)}\n")
+    tiger = tiger_spreads(beta=spreads[0].beta if spreads else 0.5)
+    plot_value_violins(tiger, out / "fig9_tiger.png", "Tiger POMDP, exact values (closed form)")
+    print(f"Tiger POMDP, exact:\n{table(tiger)}")
+    print(f"written: {out / 'fig9_minigrid.png'}, {out / 'fig9_tiger.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,111 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_dcrl.diagnostics import (
+    ValueSpread,
+    minigrid_spreads,
+    plot_value_violins,
+    tiger,
+    tiger_spreads,
+)
+from torchrl_dcrl.training import TrainConfig, a2c_defaults, train
+
+ROOT = Path(__file__).parents[1]
+
+
+@pytest.mark.parametrize("beta", [0.2, 0.5, 0.8])
+def test_tiger_spreads_match_the_closed_form(beta):
+    spreads = tiger_spreads(beta)
+    informative = [s for s in spreads if s.oracle_var > 1.0]
+    assert len(informative) >= 4 and len(spreads) >= 6
+    for s in spreads:
+        (b0, b1), (v0, v1) = s.weights, s.oracle_values
+        # a two-point distribution: Var = b0 b1 (v0 - v1)^2, independently of the tool's moments
+        assert s.oracle_var == pytest.approx(b0 * b1 * (v0 - v1) ** 2, rel=1e-9, abs=1e-9)
+        assert s.oracle_mean == pytest.approx(s.history_value, abs=1e-9)  # T1, exact
+        assert s.dual_var == pytest.approx((1 - beta) ** 2 * s.oracle_var, rel=1e-9, abs=1e-9)
+    for s in informative:
+        assert s.ratio == pytest.approx((1 - beta) ** 2, rel=1e-9)  # T2
+    start = spreads[0]
+    assert start.label == "(start)" and start.history_value == pytest.approx(
+        tiger.history_value((), tiger.HORIZON)
+    )
+
+
+def test_value_spread_weights_and_plot(tmp_path):
+    spread = ValueSpread("h", [0.0, 1.0, 4.0], [1, 1, 2], history_value=2.0, beta=0.25)
+    values, weights = np.array([0.0, 1.0, 4.0]), np.array([0.25, 0.25, 0.5])
+    mean = (weights * values).sum()
+    assert spread.oracle_mean == pytest.approx(mean)
+    assert spread.oracle_var == pytest.approx((weights * (values - mean) ** 2).sum())
+    assert list(spread.dual_values) == pytest.approx([0.5, 1.25, 3.5])
+    samples = spread.samples(spread.oracle_values, n=8)
+    assert sorted(samples.tolist()) == [0, 0, 1, 1, 4, 4, 4, 4]
+    assert np.isnan(ValueSpread("flat", [1.0, 1.0], [1, 1], 1.0, 0.5).ratio)
+    with pytest.raises(ValueError, match="one positive weight per state"):
+        ValueSpread("bad", [1.0, 2.0], [1.0], 1.0, 0.5)
+    path = plot_value_violins([spread, *tiger_spreads()[:3]], tmp_path / "v.png", "t")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def empty_run(tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp("empty_dcrl")
+    config = TrainConfig(
+        **{
+            **a2c_defaults(),
+            "env": "MiniGrid-Empty-Random-6x6-v0",
+            "algo": "dcrl",
+            "beta": 0.3,
+            "num_envs": 4,
+            "hidden_size": 16,
+            "eval_episodes": 0,
+            "progress": False,
+            "total_frames": 256,
+            "log_dir": str(log_dir),
+        }
+    )
+    train(config.validate())
+    return log_dir
+
+
+def test_minigrid_spreads_enumerate_the_states_a_history_allows(empty_run):
+    # minigrid_spreads itself raises if a replay departs from the env or loses the true state
+    spreads = minigrid_spreads(empty_run, histories=4, episodes=4, seed=1)
+    assert len(spreads) == 4
+    counts = spreads[0].extra["consistent_state_counts"]
+    assert min(counts) >= 1 and max(counts) > 1, "some history must leave the start ambiguous"
+    assert [s.extra["states"] for s in spreads] == sorted(
+        (s.extra["states"] for s in spreads), reverse=True
+    )
+    for s in spreads:
+        assert len(s.oracle_values) == s.extra["states"] and s.beta == 0.3
+        if not np.isnan(s.ratio):
+            assert s.ratio == pytest.approx(0.7**2, rel=1e-6)
+
+
+def test_minigrid_spreads_need_both_critics_on_an_empty_grid(tmp_path):
+    config = TrainConfig(
+        **{**a2c_defaults(), "env": "MiniGrid-DoorKey-5x5-v0", "num_envs": 4,
+           "hidden_size": 16, "eval_episodes": 0, "progress": False, "total_frames": 32,
+           "log_dir": str(tmp_path)}
+    )  # fmt: skip
+    train(config.validate())
+    with pytest.raises(ValueError, match="Empty grids"):
+        minigrid_spreads(tmp_path)
+
+
+def test_fig9_script_writes_both_plots(empty_run, tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "variance_fig9.py"), str(empty_run),
+         "--histories", "3", "--episodes", "3", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "Tiger POMDP, exact" in result.stdout and "(1-beta)^2" in result.stdout
+    for name in ("fig9_minigrid.png", "fig9_tiger.png"):
+        assert (tmp_path / name).stat().st_size > 10_000

@@ -1,0 +1,300 @@
+"""How much the oracle critic's value spreads over the states a history allows (Fig. 9).
+
+For a history ``h``, the states consistent with it have a distribution ``b(s | h)``. Over it,
+the oracle critic ``V(h, s)`` spreads, the standard critic ``V(h)`` is one number, and the dual
+value ``V_dual(h, s) = (1 - beta) V(h, s) + beta V(h)`` spreads ``(1 - beta)`` times as much
+(T2). :class:`ValueSpread` holds one history's values and weights and computes those
+statistics; :func:`plot_value_violins` draws them as the paper's violins.
+
+Two sources of spreads:
+
+* :func:`tiger_spreads`: the Tiger POMDP, exact beliefs and values (closed form), where T1
+  (``E[V(h, s)] = V(h)``) and T2 hold exactly and can be checked;
+* :func:`minigrid_spreads`: a trained run on an ``Empty`` MiniGrid (Empty-Random-6x6 with a 3x3
+  view in the paper). There the only hidden part of the state is where the agent started, so the
+  states consistent with a history are found exactly by enumeration: every start cell and
+  heading is replayed with the history's actions, and kept when it reproduces every
+  observation. With a uniform start, ``b(s | h)`` is uniform over the survivors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+__all__ = ["ValueSpread", "minigrid_spreads", "plot_value_violins", "tiger_spreads"]
+
+
+@dataclass
+class ValueSpread:
+    """One history: ``V(h, s)`` over the states it allows, their weights, and ``V(h)``.
+
+    Examples:
+        >>> spread = ValueSpread("h", [1.0, 3.0], [0.5, 0.5], history_value=2.0, beta=0.5)
+        >>> spread.oracle_var, spread.dual_var, spread.ratio
+        (1.0, 0.25, 0.25)
+    """
+
+    label: str
+    oracle_values: Sequence[float]
+    weights: Sequence[float]
+    history_value: float
+    beta: float
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.oracle_values = np.asarray(self.oracle_values, dtype=np.float64)
+        weights = np.asarray(self.weights, dtype=np.float64)
+        if weights.shape != self.oracle_values.shape or weights.sum() <= 0:
+            raise ValueError(f"{self.label}: one positive weight per state is needed")
+        self.weights = weights / weights.sum()
+
+    @property
+    def dual_values(self) -> np.ndarray:
+        """``V_dual(h, s) = (1 - beta) V(h, s) + beta V(h)`` per state."""
+        return (1 - self.beta) * self.oracle_values + self.beta * self.history_value
+
+    def _moments(self, values: np.ndarray) -> tuple[float, float]:
+        mean = float(self.weights @ values)
+        return mean, float(self.weights @ (values - mean) ** 2)
+
+    @property
+    def oracle_mean(self) -> float:
+        """``E_{s|h}[V(h, s)]``, which T1 says equals ``V(h)`` for exact critics."""
+        return self._moments(self.oracle_values)[0]
+
+    @property
+    def oracle_var(self) -> float:
+        """``Var_{s|h}[V(h, s)]``."""
+        return self._moments(self.oracle_values)[1]
+
+    @property
+    def dual_var(self) -> float:
+        """``Var_{s|h}[V_dual(h, s)]``."""
+        return self._moments(self.dual_values)[1]
+
+    @property
+    def ratio(self) -> float:
+        """``Var[V_dual] / Var[V(h, s)]`` (nan when the oracle value does not spread)."""
+        scale = max(1.0, float(np.abs(self.oracle_values).max()) ** 2)
+        return self.dual_var / self.oracle_var if self.oracle_var > 1e-12 * scale else float("nan")
+
+    def samples(self, values: np.ndarray, n: int = 400) -> np.ndarray:
+        """``values`` repeated in proportion to the weights (for a violin)."""
+        counts = np.maximum(1, np.round(self.weights * n)).astype(int)
+        return np.repeat(values, counts)
+
+
+def plot_value_violins(spreads: Sequence[ValueSpread], path: str | Path, title: str) -> Path:
+    """Violins of ``V(h, s)`` and ``V_dual(h, s)`` per history, ``V(h)`` as a black bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(spreads)), 4), dpi=120)
+    x = np.arange(len(spreads))
+    for values, offset, color, name in [
+        (lambda s: s.oracle_values, -0.18, "tab:blue", "V(h, s)"),
+        (lambda s: s.dual_values, 0.18, "tab:orange", "V_dual(h, s)"),
+    ]:
+        data = [s.samples(values(s)) for s in spreads]
+        spread = [np.ptp(d) > 1e-9 for d in data]
+        parts = ax.violinplot(
+            [d for d, keep in zip(data, spread, strict=True) if keep],
+            positions=[p + offset for p, keep in zip(x, spread, strict=True) if keep],
+            widths=0.32,
+            showextrema=False,
+        ) if any(spread) else {"bodies": []}  # fmt: skip
+        for body in parts["bodies"]:
+            body.set_facecolor(color)
+            body.set_alpha(0.5)
+        ax.scatter(
+            np.repeat(x + offset, [len(np.unique(values(s))) for s in spreads]),
+            np.concatenate([np.unique(values(s)) for s in spreads]),
+            s=8, color=color, label=name, zorder=3,
+        )  # fmt: skip
+    ax.hlines([s.history_value for s in spreads], x - 0.4, x + 0.4, color="black", label="V(h)")
+    ax.set_xticks(x, [s.label for s in spreads], fontsize=7, rotation=20)
+    ax.set_ylabel("value")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def tiger_spreads(beta: float = 0.5, max_len: int = 2) -> list[ValueSpread]:
+    """Exact spreads on the Tiger POMDP, one per distinct (belief, values) history.
+
+    Histories that give the same belief and values as an earlier one (e.g. the mirror image of
+    a listen) are left out, so every violin is a different case.
+    """
+    from torchrl_dcrl.diagnostics import tiger
+
+    out, seen = [], set()
+    names = {0: "L", 1: "OL", 2: "OR"}
+    for history in tiger.histories(max_len):
+        steps = tiger.HORIZON - len(history)
+        b = tiger.belief(history)
+        values = [tiger.oracle_value(history, s, steps) for s in tiger.STATES]
+        key = (round(max(b), 9), round(max(values), 6), round(min(values), 6), steps)
+        if key in seen:
+            continue
+        seen.add(key)
+        label = " ".join(f"{names[a]}{'lr'[o]}" for a, o in history) or "(start)"
+        out.append(ValueSpread(label, values, b, tiger.history_value(history, steps), beta))
+    return out
+
+
+def _replay(env_id: str, view: int, start: tuple[int, int, int], actions: Sequence[int]):
+    """Observations (image, direction) and full grids along ``actions`` from a given start."""
+    import gymnasium as gym
+
+    from torchrl_dcrl.envs.minigrid import encode_full_grid
+
+    env = gym.make(env_id, agent_view_size=view).unwrapped
+    env.reset(seed=0)
+    x, y, d = start
+    env.agent_pos, env.agent_dir = np.array((x, y)), d
+    obs = env.gen_obs()
+    observations, grids = [(obs["image"].copy(), obs["direction"])], [encode_full_grid(env)]
+    for a in actions:
+        obs, _, terminated, truncated, _ = env.step(int(a))
+        observations.append((obs["image"].copy(), obs["direction"]))
+        grids.append(encode_full_grid(env))
+        if terminated or truncated:
+            break
+    env.close()
+    return observations, grids
+
+
+def _starts(env_id: str, view: int) -> list[tuple[int, int, int]]:
+    import gymnasium as gym
+
+    env = gym.make(env_id, agent_view_size=view).unwrapped
+    env.reset(seed=0)
+    cells = [
+        (x, y, d)
+        for x in range(env.width)
+        for y in range(env.height)
+        if env.grid.get(x, y) is None
+        for d in range(4)
+    ]
+    env.close()
+    return cells
+
+
+@torch.no_grad()
+def minigrid_spreads(
+    run_dir: str | Path,
+    *,
+    histories: int = 8,
+    episodes: int = 20,
+    seed: int = 0,
+    max_steps: int = 40,
+) -> list[ValueSpread]:
+    """Spreads of a trained two-critic run on an ``Empty`` MiniGrid, states by enumeration.
+
+    Plays the run's actor (sampling) for ``episodes`` episodes; for every prefix of each, every
+    start (cell, heading) of the grid is replayed with the prefix's actions and kept if it
+    reproduces all of its observations. Returns the ``histories`` most ambiguous prefixes (most
+    consistent states; at most two per episode); each one's ``extra["consistent_state_counts"]``
+    lists the count of every prefix examined.
+
+    Args:
+        run_dir: a run with both critics (``--algo dcrl``, ``dcrl_noclip``) on an
+            ``MiniGrid-Empty*`` env, whose only hidden variable is the start.
+        histories: how many histories to return.
+        episodes: how many episodes to draw them from.
+        seed: seed of the episodes.
+        max_steps: longest prefix considered.
+
+    Raises:
+        ValueError: the run lacks a critic or is not on an Empty MiniGrid.
+    """
+    from torchrl.envs import ExplorationType, set_exploration_type
+    from torchrl.modules import set_recurrent_mode
+
+    from torchrl_dcrl.envs import make_env, simulator_of
+    from torchrl_dcrl.modules import recurrent_primers
+    from torchrl_dcrl.training import TrainConfig, build_agent, load_checkpoint
+
+    state = load_checkpoint(str(run_dir))
+    config = TrainConfig(**state["config"])
+    if not config.env.startswith("MiniGrid-Empty"):
+        raise ValueError(f"minigrid_spreads enumerates starts of Empty grids, not {config.env}")
+    agent = build_agent(config)
+    agent.loss.load_state_dict(state["loss"])
+    oracle, standard = agent.oracle_critic, agent.standard_critic
+    if oracle is None or standard is None or config.algo == "dcrl_state":
+        raise ValueError(f"{run_dir} ({config.algo}) does not have both V(h, s) and V(h)")
+    view, beta = config.agent_view_size, config.beta
+    starts = _starts(config.env, view)
+    env = make_env(config.env, num_envs=1, seed=seed, agent_view_size=view)
+    env.append_transform(recurrent_primers(agent.actor))
+    torch.manual_seed(seed)
+    candidates = []  # (number of consistent states, episode, t, rollout, their full grids)
+    sizes = []
+    for episode in range(episodes):
+        td = env.reset()
+        sim = simulator_of(env.base_env).envs[0].unwrapped
+        true_start = (*map(int, sim.agent_pos), int(sim.agent_dir))
+        with set_exploration_type(ExplorationType.RANDOM):
+            rollout = env.rollout(max_steps, agent.actor, auto_reset=False, tensordict=td)
+        actions = rollout["action"].argmax(-1)[0].tolist()
+        truth, true_grids = _replay(config.env, view, true_start, actions)
+        # the replay must show what the TorchRL env showed the agent, and its states
+        shown = rollout["observation"][0].numpy(), rollout["state"][0].numpy()
+        for t in range(len(actions)):
+            if not (np.array_equal(truth[t][0], shown[0][t]) and
+                    np.array_equal(true_grids[t], shown[1][t])):  # fmt: skip
+                raise RuntimeError(f"the replay of episode {episode} departs at step {t}")
+        replays = [_replay(config.env, view, start, actions) for start in starts]
+        for t in range(len(actions)):
+            alive = [
+                grids[t]
+                for observations, grids in replays
+                if len(observations) > t
+                and all(
+                    np.array_equal(o[0], g[0]) and o[1] == g[1]
+                    for o, g in zip(observations[: t + 1], truth[: t + 1], strict=True)
+                )
+            ]
+            if not any(np.array_equal(g, true_grids[t]) for g in alive):
+                raise RuntimeError(f"the true state of episode {episode}, step {t} was lost")
+            sizes.append(len(alive))
+            candidates.append((len(alive), episode, t, rollout, alive))
+    # the most ambiguous histories, at most two per episode
+    candidates.sort(key=lambda c: (-c[0], c[1], c[2]))
+    chosen, per_episode = [], {}
+    for candidate in candidates:
+        if per_episode.get(candidate[1], 0) < 2 and len(chosen) < histories:
+            chosen.append(candidate)
+            per_episode[candidate[1]] = per_episode.get(candidate[1], 0) + 1
+    out: list[ValueSpread] = []
+    for n, episode, t, rollout, alive in chosen:
+        sequence = rollout[:, : t + 1]
+        batch = sequence.expand(n, t + 1).clone()
+        batch["state"][:, t] = torch.as_tensor(np.stack(alive))
+        with set_recurrent_mode(True):
+            v_hs = oracle(batch.select(*oracle.in_keys, strict=False).clone())
+            v_h = standard(sequence.select(*standard.in_keys, strict=False).clone())
+        out.append(
+            ValueSpread(
+                f"ep{episode} t={t}",
+                v_hs["oracle_value"][:, t, 0].tolist(),
+                [1.0] * n,
+                float(v_h["standard_value"][0, t, 0]),
+                beta,
+                extra={"states": n, "consistent_state_counts": sizes},
+            )
+        )
+    env.close()
+    return out
