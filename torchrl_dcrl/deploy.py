@@ -16,6 +16,7 @@ alone, from tensors or from a TensorDict (which need not hold a ``state`` entry)
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -133,7 +134,10 @@ def export_actor(
     args = (*observations, h, h.clone(), torch.zeros(n, dtype=torch.bool))
     batch = torch.export.Dim("batch", min=1)
     dynamic = tuple({0: batch} for _ in args)
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # nn.LSTM rebuilds its flat-weight list on every call; export warns about it, and the
+        # exported program is correct (tested against the training actor)
+        warnings.filterwarnings("ignore", message=".*_flat_weights.*", category=UserWarning)
         program = torch.export.export(step, args, dynamic_shapes=(dynamic,))  # one *inputs
     one_hot = isinstance(_distribution(actor), type) and issubclass(
         _distribution(actor), OneHotCategorical
