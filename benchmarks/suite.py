@@ -5,11 +5,12 @@
     python benchmarks/suite.py --suite ablation
     python benchmarks/suite.py --suite a2c --report-only   # tables and curves from finished runs
 
-Runs go one after another in this process, seed by seed (so a partial suite covers every game);
-each writes its own log dir ``<out>/<suite>/<game>/<method>/seed<k>``, and a run whose
-``summary.json`` exists is skipped, so a killed suite loses only the run in progress. Several
-suite processes may share one ``--out``: each claims a run before starting it (a claim whose
-process is gone is taken over), so ``--threads 1`` in one process per core fills the machine. The
+The runs go through the sweep runner of ``recipes/sweep.py`` (``torchrl_dcrl.training.sweep``):
+on a local Ray cluster, one run per core with ``--threads`` torch threads each, when Ray is
+installed (the ``[distributed]`` extra), else one after another in this process. Seeds come
+first in the order, so a partial suite covers every game. Each run writes its own log dir
+``<out>/<suite>/<game>/<method>/seed<k>``; a run whose ``summary.json`` exists is skipped and an
+interrupted one resumes from its checkpoint, so a killed suite loses little. The
 report, ``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean
 training return of the last 100 episodes at the budget and the evaluation return without the
 state, each as mean +- standard error over seeds.
@@ -18,17 +19,19 @@ state, each as mean +- standard error over seeds.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
-import os
 import statistics
 import traceback
 from pathlib import Path
 
+import torch
 from tqdm import tqdm
 
-from torchrl_dcrl.training import TrainConfig, a2c_defaults, ppo_defaults, train
+from torchrl_dcrl.training import a2c_defaults, ppo_defaults
 from torchrl_dcrl.training.plotting import read_scalar
+from torchrl_dcrl.training.sweep import SweepRun, execute, run_sweep
 
 A2C_GAMES = [
     "MiniGrid-Empty-Random-6x6-v0",
@@ -89,53 +92,48 @@ def mean_se(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), se
 
 
-def _claim(log_dir: Path) -> bool:
-    """Claim a run for this process; False if another live process holds it."""
-    log_dir.mkdir(parents=True, exist_ok=True)
-    claim = log_dir / "claim.pid"
-    for _ in range(2):
-        try:
-            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(claim.read_text() or 0)
-                os.kill(pid, 0)  # alive: someone else runs it
-                return pid == os.getpid()
-            except (ValueError, ProcessLookupError, FileNotFoundError):
-                claim.unlink(missing_ok=True)  # a killed process's claim
-                continue
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
-        return True
-    return False
+def _have_ray() -> bool:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
-def run_all(suite: str, games, methods, seeds, frames, out: Path, view: int) -> list[str]:
-    defaults, _, _, overrides = SUITES[suite]
-    jobs = [(g, m, s) for s in seeds for g in games for m in methods]
-    failures = []
-    for game, method, seed in tqdm(jobs, desc=f"suite {suite}", unit="run"):
-        log_dir = out / suite / game / method / f"seed{seed}"
-        if (log_dir / "summary.json").is_file() or not _claim(log_dir):
-            continue
-        config = TrainConfig(
-            **{
-                **defaults(),
-                **overrides[method],
-                "env": game,
-                "seed": seed,
-                "total_frames": frames,
-                "agent_view_size": view,
-                "log_dir": str(log_dir),
-                "progress": False,
-            }
+def runs_of(suite: str, games, methods, seeds) -> list[SweepRun]:
+    """The suite's cells as sweep runs, named ``<game>/<method>/seed<k>``."""
+    overrides = SUITES[suite][3]
+    return [
+        SweepRun(
+            game,
+            overrides[m]["algo"],
+            seed,
+            tuple((k, v) for k, v in overrides[m].items() if k != "algo"),
+            label=m,
         )
+        for seed in seeds
+        for game in games
+        for m in methods
+    ]
+
+
+def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads: int) -> list[str]:
+    """Run every unfinished cell: on Ray (one run per core) if installed, else one by one."""
+    defaults = SUITES[suite][0]
+    base = {**defaults(), "total_frames": frames, "agent_view_size": view}
+    runs = runs_of(suite, games, methods, seeds)
+    if _have_ray():
+        rows = run_sweep(runs, base, out / suite, cpus_per_run=max(1, threads))
+        return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
+    failures = []
+    for run in tqdm(runs, desc=f"suite {suite} (sequential: no Ray)", unit="run"):
+        config = run.config(base, out / suite)
+        if (Path(config.log_dir) / "summary.json").is_file():
+            continue
         try:
-            train(config.validate())
+            execute(dataclasses.asdict(config), threads or torch.get_num_threads())
         except Exception:  # report and go on: one broken run must not stop the suite
-            failures.append(f"{game} {method} seed {seed}:\n{traceback.format_exc()}")
-        finally:
-            (log_dir / "claim.pid").unlink(missing_ok=True)
+            failures.append(f"{run.name}:\n{traceback.format_exc()}")
     return failures
 
 
@@ -228,14 +226,8 @@ def main() -> None:
     parser.add_argument("--agent-view-size", type=int, default=3)
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--report-only", action="store_true")
-    parser.add_argument(
-        "--threads", type=int, default=0, help="torch threads (default: torch's choice)"
-    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (and CPUs) per run")
     args = parser.parse_args()
-    if args.threads:
-        import torch
-
-        torch.set_num_threads(args.threads)
     _, frames, games, overrides = SUITES[args.suite]
     games = args.games.split(",") if args.games else games
     methods = args.methods.split(",") if args.methods else list(overrides)
@@ -246,7 +238,14 @@ def main() -> None:
     out = Path(args.out)
     if not args.report_only:
         failures = run_all(
-            args.suite, games, methods, seeds, args.frames or frames, out, args.agent_view_size
+            args.suite,
+            games,
+            methods,
+            seeds,
+            args.frames or frames,
+            out,
+            args.agent_view_size,
+            args.threads,
         )
         for failure in failures:
             print(f"FAILED {failure}")

@@ -3,6 +3,7 @@
 The figures themselves come from running the scripts, never from tests.
 """
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -54,3 +55,20 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     run(*args)  # a rerun finds every run finished and only reports
     assert [p.stat().st_mtime_ns for p in summaries] == stamps
     assert (tmp_path / "ablation" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_suite_runs_sequentially_without_ray(tmp_path):
+    code = (
+        "import runpy, sys; sys.modules['ray'] = None; "
+        "sys.argv = ['suite.py', '--suite', 'a2c', '--games', 'MiniGrid-Empty-Random-6x6-v0', "
+        f"'--methods', 'dcrl_adaptive', '--seeds', '3', '--frames', '256', '--out', '{tmp_path}']; "
+        "runpy.run_path('benchmarks/suite.py', run_name='__main__')"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "sequential: no Ray" in result.stderr and "(n=1)" in result.stdout
+    summary = tmp_path / "a2c" / "MiniGrid-Empty-Random-6x6-v0" / "dcrl_adaptive" / "seed3"
+    config = json.loads((summary / "summary.json").read_text())["config"]
+    assert config["beta_schedule"] == "adaptive" and config["seed"] == 3
