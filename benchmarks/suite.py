@@ -168,18 +168,57 @@ def report(suite: str, games, methods, out: Path) -> str:
             for m in methods
         ]
         lines.append(f"| {game.removeprefix('MiniGrid-')} | " + " | ".join(cells) + " |")
-    average = []
-    for m in methods:
-        per_game = [rows[g, m][0][0] for g in games if not math.isnan(rows[g, m][0][0])]
-        average.append(
-            f"{statistics.fmean(per_game):.2f} ({len(per_game)} games)" if per_game else "-"
+    # averaged over the games every method has run, so that the means compare the same games
+    common = [g for g in games if all(not math.isnan(rows[g, m][0][0]) for m in methods)]
+    for column, label in ((0, "train"), (1, "eval")):
+        average = [
+            f"{statistics.fmean(rows[g, m][column][0] for g in common):.2f}" if common else "-"
+            for m in methods
+        ]
+        lines.append(
+            f"| **mean over the {len(common)} games all ran ({label})** | "
+            + " | ".join(average)
+            + " |"
         )
-    lines.append("| **mean over games (train)** | " + " | ".join(average) + " |")
     table = "\n".join(lines) + "\n"
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(table)
     _plot(curves, games, methods, out / suite / "curves.png", suite)
     return table
+
+
+def paired(suite: str, games, a: str, b: str, out: Path) -> str:
+    """``b - a`` per game over the seeds both finished (training and eval return), mean +- s.e."""
+    lines = [
+        f"### `{b}` - `{a}`, paired by seed (training / eval return), mean +- s.e.",
+        "",
+        "| game | seeds | train: " + a + " | train: " + b + " | difference | eval difference |",
+        "|---|---|---|---|---|---|",
+    ]
+    all_diffs = []
+    for game in games:
+        pairs = []
+        for path in sorted((out / suite / game / a).glob("seed*/summary.json")):
+            other = out / suite / game / b / path.parent.name / "summary.json"
+            if other.is_file():
+                sa, sb = json.loads(path.read_text()), json.loads(other.read_text())
+                pairs.append((sa, sb))
+        if not pairs:
+            continue
+        train_a = mean_se([p[0]["train_return"] for p in pairs])
+        train_b = mean_se([p[1]["train_return"] for p in pairs])
+        diff = mean_se([p[1]["train_return"] - p[0]["train_return"] for p in pairs])
+        eval_diff = mean_se([p[1]["eval_return"] - p[0]["eval_return"] for p in pairs])
+        all_diffs += [p[1]["train_return"] - p[0]["train_return"] for p in pairs]
+        lines.append(
+            f"| {game.removeprefix('MiniGrid-')} | {len(pairs)} | {train_a[0]:.2f} | "
+            f"{train_b[0]:.2f} | {diff[0]:+.2f} +- {diff[1]:.2f} | "
+            f"{eval_diff[0]:+.2f} +- {eval_diff[1]:.2f} |"
+        )
+    if all_diffs:
+        m, se = mean_se(all_diffs)
+        lines.append(f"| **all pairs** | {len(all_diffs)} | | | {m:+.2f} +- {se:.2f} | |")
+    return "\n".join(lines) + "\n"
 
 
 def _plot(curves, games, methods, path: Path, suite: str) -> None:
@@ -226,6 +265,9 @@ def main() -> None:
     parser.add_argument("--agent-view-size", type=int, default=3)
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument(
+        "--compare", default="", metavar="A,B", help="also print B - A paired by seed"
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (and CPUs) per run")
     args = parser.parse_args()
     _, frames, games, overrides = SUITES[args.suite]
@@ -250,6 +292,9 @@ def main() -> None:
         for failure in failures:
             print(f"FAILED {failure}")
     print(report(args.suite, games, methods, out))
+    if args.compare:
+        a, b = args.compare.split(",")
+        print(paired(args.suite, games, a, b, out))
     print(f"written: {out / args.suite / 'results.md'} and curves.png")
 
 
