@@ -227,3 +227,22 @@ def test_multi_collector_gives_the_same_batch_layout(tmp_path):
     assert torch.isfinite(
         torch.tensor(read_scalar(tmp_path / "metrics" / "scalars", "train/loss_objective")[1])
     ).all()
+
+
+def test_observation_keys_choose_what_the_networks_read(tmp_path):
+    from torchrl_dcrl.training import ConfigError, build_agent
+
+    config = TrainConfig(**{**A2C_SMALL, "algo": "dcrl", "observation_keys": "observation"})
+    agent = build_agent(config.validate())
+    for network in (agent.actor, agent.standard_critic, agent.oracle_critic):
+        assert "direction" not in network.in_keys and "observation" in network.in_keys
+    assert "state" in agent.oracle_critic.in_keys
+    config.observation_keys = "observation,heading"
+    with pytest.raises(ConfigError, match="'heading' is not an observation .* direction"):
+        build_agent(config)
+    summary = train(
+        TrainConfig(
+            **{**A2C_SMALL, "observation_keys": "observation", "log_dir": str(tmp_path)}
+        ).validate()
+    )
+    assert summary["frames"] == 256 and summary["episodes"] == 4

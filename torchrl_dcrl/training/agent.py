@@ -28,7 +28,7 @@ from torchrl_dcrl.objectives import (
     DualCriticLoss,
     LinearBeta,
 )
-from torchrl_dcrl.training.config import TrainConfig, env_kwargs
+from torchrl_dcrl.training.config import ConfigError, TrainConfig, env_kwargs
 
 __all__ = ["Agent", "beta_schedule", "build_agent"]
 
@@ -112,6 +112,15 @@ def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
         finally:
             probe.close()
     keys = observation_keys(env)
+    if config.observation_keys:
+        chosen = [k.strip() for k in config.observation_keys.split(",") if k.strip()]
+        unknown = [k for k in chosen if k not in keys]
+        if unknown or not chosen:
+            raise ConfigError(
+                f"--observation-keys: {unknown[0] if unknown else '(none)'!r} is not an "
+                f"observation of {config.env} (it has {', '.join(keys)})"
+            )
+        keys = chosen
     spec, hidden = env.observation_spec, config.hidden_size
     make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
     actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden)

@@ -77,6 +77,12 @@ class TrainConfig:
     clip_epsilon: float = _help("PPO ratio clip", default=0.2)
     normalize_advantage: bool = _help("standardize the advantage per minibatch", default=False)
     hidden_size: int = _help("LSTM and embedding width", default=64)
+    observation_keys: str = _help(
+        "comma-separated observations the networks read (default: all the env gives; "
+        "'observation' alone on MiniGrid drops the heading, as the authors' code reads the "
+        "image only)",
+        default="",
+    )
     guide_decay_fraction: float = _help(
         "oracle guiding: fraction of training over which the state's keep-probability decays "
         "linearly from 1 to 0",

@@ -57,6 +57,7 @@ IDENTITY = (
     "num_envs",
     "steps_per_env",
     "hidden_size",
+    "observation_keys",
     "seed",
     "gamma",
     "lmbda",
