@@ -27,7 +27,7 @@ def table(spreads) -> str:
     for s in spreads:
         lines.append(
             f"| {s.label} | {len(s.oracle_values)} | {s.history_value:.3f} | "
-            f"{s.oracle_mean - s.history_value:+.4f} | {s.oracle_var:.5f} | {s.dual_var:.5f} | "
+            f"{s.oracle_mean - s.history_value:+.4f} | {s.oracle_var:.3g} | {s.dual_var:.3g} | "
             f"{s.ratio:.4f} | {(1 - s.beta) ** 2:.4f} |"
         )
     return "\n".join(lines)
@@ -52,6 +52,12 @@ def main() -> None:
         f"values over the states consistent with h ({args.run_dir})",
     )
     print(f"MiniGrid ({args.run_dir}):\n{table(spreads)}\n")
+    if spreads:
+        counts = spreads[0].extra["consistent_state_counts"]
+        shares = ", ".join(
+            f"{n}: {sum(c == n for c in counts) / len(counts):.0%}" for n in sorted(set(counts))
+        )
+        print(f"{len(counts)} history prefixes examined; consistent states per prefix: {shares}\n")
     tiger = tiger_spreads(beta=spreads[0].beta if spreads else 0.5)
     plot_value_violins(tiger, out / "fig9_tiger.png", "Tiger POMDP, exact values (closed form)")
     print(f"Tiger POMDP, exact:\n{table(tiger)}")

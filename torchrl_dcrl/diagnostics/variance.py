@@ -236,6 +236,7 @@ def minigrid_spreads(
     if oracle is None or standard is None or config.algo == "dcrl_state":
         raise ValueError(f"{run_dir} ({config.algo}) does not have both V(h, s) and V(h)")
     view, beta = config.agent_view_size, config.beta
+    heading = "direction" in agent.actor.in_keys  # a history holds only what the actor reads
     starts = _starts(config.env, view)
     env = make_env(config.env, num_envs=1, seed=seed, agent_view_size=view)
     env.append_transform(recurrent_primers(agent.actor))
@@ -263,7 +264,7 @@ def minigrid_spreads(
                 for observations, grids in replays
                 if len(observations) > t
                 and all(
-                    np.array_equal(o[0], g[0]) and o[1] == g[1]
+                    np.array_equal(o[0], g[0]) and (o[1] == g[1] or not heading)
                     for o, g in zip(observations[: t + 1], truth[: t + 1], strict=True)
                 )
             ]
