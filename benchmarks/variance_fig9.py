@@ -40,6 +40,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="episodes searched for them")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="docs/results")
+    parser.add_argument("--name", default="fig9_minigrid", help="file name of the MiniGrid PNG")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -48,7 +49,7 @@ def main() -> None:
     )
     plot_value_violins(
         spreads,
-        out / "fig9_minigrid.png",
+        out / f"{args.name}.png",
         f"values over the states consistent with h ({args.run_dir})",
     )
     print(f"MiniGrid ({args.run_dir}):\n{table(spreads)}\n")
@@ -61,7 +62,7 @@ def main() -> None:
     tiger = tiger_spreads(beta=spreads[0].beta if spreads else 0.5)
     plot_value_violins(tiger, out / "fig9_tiger.png", "Tiger POMDP, exact values (closed form)")
     print(f"Tiger POMDP, exact:\n{table(tiger)}")
-    print(f"written: {out / 'fig9_minigrid.png'}, {out / 'fig9_tiger.png'}")
+    print(f"written: {out / (args.name + '.png')}, {out / 'fig9_tiger.png'}")
 
 
 if __name__ == "__main__":

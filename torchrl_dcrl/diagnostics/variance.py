@@ -204,9 +204,9 @@ def minigrid_spreads(
 
     Plays the run's actor (sampling) for ``episodes`` episodes; for every prefix of each, every
     start (cell, heading) of the grid is replayed with the prefix's actions and kept if it
-    reproduces all of its observations. Returns the ``histories`` most ambiguous prefixes (most
-    consistent states; at most two per episode); each one's ``extra["consistent_state_counts"]``
-    lists the count of every prefix examined.
+    reproduces all of its observations. Returns the ``histories`` most ambiguous distinct
+    prefixes (most consistent states; at most two per episode); each one's
+    ``extra["consistent_state_counts"]`` lists the count of every prefix examined.
 
     Args:
         run_dir: a run with both critics (``--algo dcrl``, ``dcrl_noclip``) on an
@@ -271,16 +271,19 @@ def minigrid_spreads(
             if not any(np.array_equal(g, true_grids[t]) for g in alive):
                 raise RuntimeError(f"the true state of episode {episode}, step {t} was lost")
             sizes.append(len(alive))
-            candidates.append((len(alive), episode, t, rollout, alive))
+            key = (tuple(actions[:t]), rollout["observation"][0, : t + 1].numpy().tobytes())
+            candidates.append((len(alive), episode, t, rollout, alive, key))
     # the most ambiguous histories, at most two per episode
     candidates.sort(key=lambda c: (-c[0], c[1], c[2]))
-    chosen, per_episode = [], {}
-    for candidate in candidates:
-        if per_episode.get(candidate[1], 0) < 2 and len(chosen) < histories:
+    chosen, per_episode, seen = [], {}, set()
+    for candidate in candidates:  # distinct histories only (many episodes start alike)
+        episode, key = candidate[1], candidate[5]
+        if per_episode.get(episode, 0) < 2 and len(chosen) < histories and key not in seen:
             chosen.append(candidate)
-            per_episode[candidate[1]] = per_episode.get(candidate[1], 0) + 1
+            seen.add(key)
+            per_episode[episode] = per_episode.get(episode, 0) + 1
     out: list[ValueSpread] = []
-    for n, episode, t, rollout, alive in chosen:
+    for n, episode, t, rollout, alive, _ in chosen:
         sequence = rollout[:, : t + 1]
         batch = sequence.expand(n, t + 1).clone()
         batch["state"][:, t] = torch.as_tensor(np.stack(alive))
