@@ -1,6 +1,7 @@
 """Sweeps on Ray and the Ray collector. The Ray tests share one local cluster (2 CPUs)."""
 
 import csv
+import dataclasses
 import json
 import signal
 import subprocess
@@ -14,10 +15,12 @@ from torchrl.modules import set_recurrent_mode
 
 from torchrl_dcrl.training import ConfigError, TrainConfig, a2c_defaults, train
 from torchrl_dcrl.training.agent import build_agent
+from torchrl_dcrl.training.checkpoint import CheckpointError
 from torchrl_dcrl.training.loop import _as_sequences, _collector
 from torchrl_dcrl.training.sweep import (
     SweepRun,
     _checkpoint_returns,
+    execute,
     make_grid,
     parse_overrides,
     run_sweep,
@@ -104,6 +107,20 @@ def test_without_ray_the_flags_say_what_to_install(monkeypatch, tmp_path):
     )  # fmt: skip
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "needs Ray" in result.stderr
+
+
+def test_an_interrupted_run_resumes_with_the_sweeps_budget_and_refuses_a_changed_identity(
+    tmp_path,
+):
+    config = SweepRun(ENV, "dcrl", 0).config(BASE, tmp_path)
+    train(config)  # as if a first attempt had stopped at 256 frames
+    longer = dataclasses.asdict(config) | {"total_frames": 512}
+    summary = execute(longer, threads=1)
+    assert summary["frames"] == 512
+    stored = json.loads((Path(config.log_dir) / "summary.json").read_text())["config"]
+    assert stored["resume"] == config.log_dir and stored["total_frames"] == 512
+    with pytest.raises(CheckpointError, match="--seed 0"):
+        execute(dataclasses.asdict(config) | {"seed": 1}, threads=1)
 
 
 @pytest.fixture(scope="module")

@@ -176,6 +176,9 @@ def execute(config: dict[str, Any], threads: int) -> dict[str, Any]:
     config = TrainConfig(**config)
     if (Path(config.log_dir) / "checkpoint.pt").is_file():
         config.resume = config.log_dir  # a killed or failed attempt continues where it stopped
+        # every field counts as given: the sweep's budget and settings win over the
+        # checkpoint's, and a changed identity (seed, algo, ...) is an error, not a silent mix
+        config.explicit = {f.name for f in fields(TrainConfig)}
     summary = train(config)
     return {k: v for k, v in summary.items() if k != "config"}
 
