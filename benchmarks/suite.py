@@ -192,8 +192,9 @@ def paired(suite: str, games, a: str, b: str, out: Path) -> str:
     lines = [
         f"### `{b}` - `{a}`, paired by seed (training / eval return), mean +- s.e.",
         "",
-        "| game | seeds | train: " + a + " | train: " + b + " | difference | eval difference |",
-        "|---|---|---|---|---|---|",
+        "| game | seeds | train: " + a + " | train: " + b + " | difference | eval difference "
+        "| mean base beta of " + b + " (saturated at 0 or 1) |",
+        "|---|---|---|---|---|---|---|",
     ]
     all_diffs = []
     for game in games:
@@ -210,14 +211,22 @@ def paired(suite: str, games, a: str, b: str, out: Path) -> str:
         diff = mean_se([p[1]["train_return"] - p[0]["train_return"] for p in pairs])
         eval_diff = mean_se([p[1]["eval_return"] - p[0]["eval_return"] for p in pairs])
         all_diffs += [p[1]["train_return"] - p[0]["train_return"] for p in pairs]
+        betas = [
+            read_scalar(out / suite / game / b / f"seed{p[1]['config']['seed']}" / "metrics"
+                        / "scalars", "train/beta")[1]
+            for p in pairs
+        ]  # fmt: skip
+        betas = [v for run in betas for v in run]
+        saturated = sum(v in (0.0, 1.0) for v in betas) / max(1, len(betas))
+        beta = f"{statistics.fmean(betas):.2f} ({saturated:.0%})" if betas else "-"
         lines.append(
             f"| {game.removeprefix('MiniGrid-')} | {len(pairs)} | {train_a[0]:.2f} | "
             f"{train_b[0]:.2f} | {diff[0]:+.2f} +- {diff[1]:.2f} | "
-            f"{eval_diff[0]:+.2f} +- {eval_diff[1]:.2f} |"
+            f"{eval_diff[0]:+.2f} +- {eval_diff[1]:.2f} | {beta} |"
         )
     if all_diffs:
         m, se = mean_se(all_diffs)
-        lines.append(f"| **all pairs** | {len(all_diffs)} | | | {m:+.2f} +- {se:.2f} | |")
+        lines.append(f"| **all pairs** | {len(all_diffs)} | | | {m:+.2f} +- {se:.2f} | | |")
     return "\n".join(lines) + "\n"
 
 
