@@ -52,8 +52,10 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     summaries = sorted(tmp_path.glob("ablation/*/*/seed*/summary.json"))
     assert len(summaries) == 4
     stamps = [p.stat().st_mtime_ns for p in summaries]
-    run(*args)  # a rerun finds every run finished and only reports
+    # a rerun finds every run finished and only reports, here with a paired comparison
+    again = run(*args, "--compare", "beta1-2,dcrl_state")
     assert [p.stat().st_mtime_ns for p in summaries] == stamps
+    assert "`dcrl_state` - `beta1-2`, paired by seed" in again and "| **all pairs** | 2 |" in again
     assert (tmp_path / "ablation" / "curves.png").read_bytes()[:4] == b"\x89PNG"
 
 
