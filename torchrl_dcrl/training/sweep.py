@@ -26,23 +26,11 @@ from torchrl_dcrl.training.config import ConfigError, TrainConfig, _flag
 
 __all__ = ["SweepRun", "make_grid", "parse_overrides", "run_sweep"]
 
+#: What a row takes from the run's summary.json.
+SUMMARY_KEYS = ("frames", "wall_s", "fps", "train_return", "eval_return", "eval_success_rate")
 #: The columns of results.csv (results.json also holds the per-checkpoint returns and errors).
-COLUMNS = [
-    "env",
-    "algo",
-    "seed",
-    "overrides",
-    "status",
-    "attempts",
-    "frames",
-    "wall_s",
-    "fps",
-    "train_return",
-    "eval_return",
-    "eval_success_rate",
-    "error",
-    "log_dir",
-]
+COLUMNS = ["env", "algo", "seed", "overrides", "status", "attempts", *SUMMARY_KEYS, "error",
+           "log_dir"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -62,11 +50,16 @@ class SweepRun:
     label: str = field(default="", compare=False)
 
     @property
+    def overrides_text(self) -> str:
+        """The overrides as ``name=value`` pairs joined by commas (empty if none)."""
+        return ",".join(f"{k}={v}" for k, v in self.overrides)
+
+    @property
     def name(self) -> str:
         """The run's path below the sweep's output dir."""
         method = self.label or self.algo
         if self.overrides and not self.label:
-            method += "/" + ",".join(f"{k}={v}" for k, v in self.overrides)
+            method += "/" + self.overrides_text
         return f"{self.env}/{method}/seed{self.seed}"
 
     def config(self, base: dict[str, Any], out: Path) -> TrainConfig:
@@ -189,13 +182,13 @@ def _row(run: SweepRun, config: TrainConfig, status: str, attempts: int, summary
         "env": run.env,
         "algo": run.algo,
         "seed": run.seed,
-        "overrides": ",".join(f"{k}={v}" for k, v in run.overrides),
+        "overrides": run.overrides_text,
         "status": status,
         "attempts": attempts,
         "error": error.strip().splitlines()[-1] if error else "",
         "log_dir": config.log_dir,
     }
-    for key in ("frames", "wall_s", "fps", "train_return", "eval_return", "eval_success_rate"):
+    for key in SUMMARY_KEYS:
         row[key] = summary.get(key, math.nan)
     log_dir = Path(config.log_dir)
     every = config.checkpoint_every * config.frames_per_batch
