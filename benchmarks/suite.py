@@ -49,6 +49,7 @@ PPO_GAMES = [
     "MiniGrid-SimpleCrossingS9N1-v0",
     "MiniGrid-MemoryS7-v0",
 ]
+DEFAULT_VIEW = 3
 BETAS = {"beta1-5": 0.2, "beta1-3": 1 / 3, "beta1-2": 0.5, "beta2-3": 2 / 3, "beta4-5": 0.8}
 
 #: suite -> (recipe defaults, frames, games, {method name: config overrides})
@@ -69,17 +70,32 @@ SUITES = {
         PPO_GAMES,
         {a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")},
     ),
+    # two games of the A2C suite that some method learns at 1e5 frames (an ablation on a game
+    # nobody learns, such as Unlock, measures nothing); see docs/results.md
     "ablation": (
         a2c_defaults,
         100_000,
-        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-Unlock-v0"],
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
         {
             **{n: {"algo": "dcrl", "beta": b} for n, b in BETAS.items()},
             "dcrl_noclip": {"algo": "dcrl_noclip"},
             "dcrl_state": {"algo": "dcrl_state"},
             "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+            "std_critic_only": {"algo": "recurrent"},
+            "orc_critic_only": {"algo": "uaac"},
         },
     ),
+}
+
+#: cells that are the same run as another suite's (same recipe, budget, view and config): at the
+#: suites' own budget and view they are run and read there, not run twice
+SHARED = {
+    "ablation": {
+        "beta1-2": ("a2c", "dcrl"),
+        "dcrl_adaptive": ("a2c", "dcrl_adaptive"),
+        "std_critic_only": ("a2c", "recurrent"),
+        "orc_critic_only": ("a2c", "uaac"),
+    }
 }
 
 
@@ -100,34 +116,51 @@ def _have_ray() -> bool:
     return True
 
 
-def runs_of(suite: str, games, methods, seeds) -> list[SweepRun]:
-    """The suite's cells as sweep runs, named ``<game>/<method>/seed<k>``."""
+def home(suite: str, method: str, frames: int, view: int) -> tuple[str, str]:
+    """The (suite, method) whose directory holds ``method``'s runs of ``suite``.
+
+    A :data:`SHARED` cell lives in the other suite's tree when both are run at their own budget
+    and view (the runs are then identical); at any other budget or view it is run in its own.
+    """
+    other = SHARED.get(suite, {}).get(method)
+    if other and frames == SUITES[suite][1] == SUITES[other[0]][1] and view == DEFAULT_VIEW:
+        return other
+    return suite, method
+
+
+def cell_dir(out: Path, suite: str, game: str, method: str, frames: int, view: int) -> Path:
+    """``<out>/<suite>/<game>/<method>``, the directory of one cell's seeds."""
+    owner, label = home(suite, method, frames, view)
+    return out / owner / game / label
+
+
+def runs_of(suite: str, games, methods, seeds, frames: int, view: int) -> list[SweepRun]:
+    """The suite's cells as sweep runs, named ``<suite>/<game>/<method>/seed<k>``.
+
+    A shared cell (see :func:`home`) is named after the suite and method it is run in.
+    """
     overrides = SUITES[suite][3]
-    return [
-        SweepRun(
-            game,
-            overrides[m]["algo"],
-            seed,
-            tuple((k, v) for k, v in overrides[m].items() if k != "algo"),
-            label=m,
-        )
-        for seed in seeds
-        for game in games
-        for m in methods
-    ]
+    runs = []
+    for seed in seeds:
+        for game in games:
+            for m in methods:
+                owner, label = home(suite, m, frames, view)
+                extra = tuple((k, v) for k, v in overrides[m].items() if k != "algo")
+                runs.append(SweepRun(game, overrides[m]["algo"], seed, extra, label, owner))
+    return runs
 
 
 def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads: int) -> list[str]:
     """Run every unfinished cell: on Ray (one run per core) if installed, else one by one."""
     defaults = SUITES[suite][0]
     base = {**defaults(), "total_frames": frames, "agent_view_size": view}
-    runs = runs_of(suite, games, methods, seeds)
+    runs = runs_of(suite, games, methods, seeds, frames, view)
     if _have_ray():
-        rows = run_sweep(runs, base, out / suite, cpus_per_run=max(1, threads))
+        rows = run_sweep(runs, base, out, cpus_per_run=max(1, threads), table_dir=out / suite)
         return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
     failures = []
     for run in tqdm(runs, desc=f"suite {suite} (sequential: no Ray)", unit="run"):
-        config = run.config(base, out / suite)
+        config = run.config(base, out)
         if (Path(config.log_dir) / "summary.json").is_file():
             continue
         try:
@@ -137,14 +170,13 @@ def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads:
     return failures
 
 
-def report(suite: str, games, methods, out: Path) -> str:
+def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str:
+    """The suite's table (written to ``<out>/<suite>/results.md``) and ``curves.png``."""
     rows, curves = {}, {}
     for game in games:
         for method in methods:
-            summaries = [
-                json.loads(p.read_text())
-                for p in sorted((out / suite / game / method).glob("seed*/summary.json"))
-            ]
+            cell = cell_dir(out, suite, game, method, frames, view)
+            summaries = [json.loads(p.read_text()) for p in sorted(cell.glob("seed*/summary.json"))]
             rows[game, method] = (
                 mean_se([s["train_return"] for s in summaries]),
                 mean_se([s["eval_return"] for s in summaries]),
@@ -152,7 +184,7 @@ def report(suite: str, games, methods, out: Path) -> str:
             )
             curves[game, method] = [
                 read_scalar(p.parent / "metrics" / "scalars", "train/episode_return")
-                for p in (out / suite / game / method).glob("seed*/summary.json")
+                for p in cell.glob("seed*/summary.json")
             ]
     fmt = lambda ms: "-" if math.isnan(ms[0]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"  # noqa: E731
     lines = [
@@ -180,6 +212,10 @@ def report(suite: str, games, methods, out: Path) -> str:
             + " | ".join(average)
             + " |"
         )
+    shared = {m: home(suite, m, frames, view) for m in methods}
+    shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in shared.items() if o != suite]
+    if shared:
+        lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
     table = "\n".join(lines) + "\n"
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(table)
@@ -187,7 +223,7 @@ def report(suite: str, games, methods, out: Path) -> str:
     return table
 
 
-def paired(suite: str, games, a: str, b: str, out: Path) -> str:
+def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int) -> str:
     """``b - a`` per game over the seeds both finished (training and eval return), mean +- s.e."""
     lines = [
         f"### `{b}` - `{a}`, paired by seed (training / eval return), mean +- s.e.",
@@ -199,8 +235,9 @@ def paired(suite: str, games, a: str, b: str, out: Path) -> str:
     all_diffs = []
     for game in games:
         pairs = []
-        for path in sorted((out / suite / game / a).glob("seed*/summary.json")):
-            other = out / suite / game / b / path.parent.name / "summary.json"
+        dir_a, dir_b = (cell_dir(out, suite, game, m, frames, view) for m in (a, b))
+        for path in sorted(dir_a.glob("seed*/summary.json")):
+            other = dir_b / path.parent.name / "summary.json"
             if other.is_file():
                 sa, sb = json.loads(path.read_text()), json.loads(other.read_text())
                 pairs.append((sa, sb))
@@ -212,8 +249,8 @@ def paired(suite: str, games, a: str, b: str, out: Path) -> str:
         eval_diff = mean_se([p[1]["eval_return"] - p[0]["eval_return"] for p in pairs])
         all_diffs += [p[1]["train_return"] - p[0]["train_return"] for p in pairs]
         betas = [
-            read_scalar(out / suite / game / b / f"seed{p[1]['config']['seed']}" / "metrics"
-                        / "scalars", "train/beta")[1]
+            read_scalar(dir_b / f"seed{p[1]['config']['seed']}" / "metrics" / "scalars",
+                        "train/beta")[1]
             for p in pairs
         ]  # fmt: skip
         betas = [v for run in betas for v in run]
@@ -271,7 +308,7 @@ def main() -> None:
     parser.add_argument("--methods", default="", help="comma-separated (default: the suite's)")
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--frames", type=int, default=0, help="override the suite's budget")
-    parser.add_argument("--agent-view-size", type=int, default=3)
+    parser.add_argument("--agent-view-size", type=int, default=DEFAULT_VIEW)
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument(
@@ -286,24 +323,18 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown methods {unknown} for suite {args.suite}: {list(overrides)}")
     seeds = [int(s) for s in args.seeds.split(",")]
-    out = Path(args.out)
+    out, frames, view = Path(args.out), args.frames or frames, args.agent_view_size
+    if args.compare and (len(args.compare.split(",")) != 2 or
+                         not set(args.compare.split(",")) <= set(methods)):  # fmt: skip
+        parser.error(f"--compare needs two of the methods {methods}, got {args.compare!r}")
     if not args.report_only:
-        failures = run_all(
-            args.suite,
-            games,
-            methods,
-            seeds,
-            args.frames or frames,
-            out,
-            args.agent_view_size,
-            args.threads,
-        )
+        failures = run_all(args.suite, games, methods, seeds, frames, out, view, args.threads)
         for failure in failures:
             print(f"FAILED {failure}")
-    print(report(args.suite, games, methods, out))
+    print(report(args.suite, games, methods, out, frames, view))
     if args.compare:
         a, b = args.compare.split(",")
-        print(paired(args.suite, games, a, b, out))
+        print(paired(args.suite, games, a, b, out, frames, view))
     print(f"written: {out / args.suite / 'results.md'} and curves.png")
 
 

@@ -4,6 +4,7 @@ The figures themselves come from running the scripts, never from tests.
 """
 
 import json
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -74,3 +75,37 @@ def test_suite_runs_sequentially_without_ray(tmp_path):
     summary = tmp_path / "a2c" / "MiniGrid-Empty-Random-6x6-v0" / "dcrl_adaptive" / "seed3"
     config = json.loads((summary / "summary.json").read_text())["config"]
     assert config["beta_schedule"] == "adaptive" and config["seed"] == 3
+
+
+def _write_summary(cell: Path, seed: int, train: float, evaluate: float) -> None:
+    (cell / f"seed{seed}").mkdir(parents=True)
+    summary = {"train_return": train, "eval_return": evaluate, "config": {"seed": seed}}
+    (cell / f"seed{seed}" / "summary.json").write_text(json.dumps(summary))
+
+
+def test_suite_reads_shared_cells_from_the_other_suite_only_at_its_budget(tmp_path):
+    game = "MiniGrid-DoorKey-5x5-v0"
+    # the A2C suite's dcrl runs (beta 1/2, 1e5 frames, view 3) are the ablation's beta1-2 cell
+    for seed, (train, ev) in enumerate([(0.5, 0.4), (0.7, 0.6)]):
+        _write_summary(tmp_path / "a2c" / game / "dcrl", seed, train, ev)
+    _write_summary(tmp_path / "ablation" / game / "beta1-3", 0, 0.1, 0.2)
+    common = ["--suite", "ablation", "--games", game, "--report-only", "--out", str(tmp_path)]
+    out = run("benchmarks/suite.py", *common, "--methods", "beta1-3,beta1-2")
+    row = next(line for line in out.splitlines() if line.startswith("| DoorKey-5x5-v0 |"))
+    assert row.split(" | ")[1:] == [
+        "0.10 +- 0.00 / 0.20 +- 0.00 (n=1)",
+        "0.60 +- 0.10 / 0.50 +- 0.10 (n=2) |",
+    ]
+    assert "`beta1-2` = `a2c/dcrl`" in out
+    # at another budget the cell is the ablation's own (nothing there yet)
+    other = run("benchmarks/suite.py", *common, "--methods", "beta1-2", "--frames", "512")
+    assert "- / - (n=0)" in other and "a2c/dcrl" not in other
+
+
+def test_suite_names_shared_runs_after_the_suite_they_run_in():
+    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    runs = suite["runs_of"]("ablation", ["G"], ["beta1-3", "orc_critic_only"], [4], 100_000, 3)
+    assert [r.name for r in runs] == ["ablation/G/beta1-3/seed4", "a2c/G/uaac/seed4"]
+    assert runs[1].algo == "uaac" and runs[0].overrides == (("beta", 1 / 3),)
+    at_view_5 = suite["runs_of"]("ablation", ["G"], ["orc_critic_only"], [4], 100_000, 5)
+    assert [r.name for r in at_view_5] == ["ablation/G/orc_critic_only/seed4"]

@@ -48,6 +48,7 @@ class SweepRun:
     seed: int
     overrides: tuple[tuple[str, Any], ...] = ()
     label: str = field(default="", compare=False)
+    prefix: str = field(default="", compare=False)
 
     @property
     def overrides_text(self) -> str:
@@ -56,11 +57,11 @@ class SweepRun:
 
     @property
     def name(self) -> str:
-        """The run's path below the sweep's output dir."""
+        """The run's path below the sweep's output dir (below ``prefix`` if given)."""
         method = self.label or self.algo
         if self.overrides and not self.label:
             method += "/" + self.overrides_text
-        return f"{self.env}/{method}/seed{self.seed}"
+        return "/".join(filter(None, (self.prefix, self.env, method, f"seed{self.seed}")))
 
     def config(self, base: dict[str, Any], out: Path) -> TrainConfig:
         """The run's validated :class:`TrainConfig`: ``base``, then the cell, then overrides."""
@@ -220,6 +221,7 @@ def run_sweep(
     cpus_per_run: int = 1,
     retries: int = 1,
     progress: bool = True,
+    table_dir: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``runs`` as Ray tasks (finished ones are read back, not rerun) and tabulate them.
 
@@ -231,6 +233,7 @@ def run_sweep(
         cpus_per_run: CPUs (and torch threads) each run reserves.
         retries: how many times a failed run is tried again.
         progress: show a progress bar over runs.
+        table_dir: where ``results.csv`` and ``results.json`` go (default: ``out``).
 
     Returns:
         One row per run (the content of ``results.json``), in the order of ``runs``.
@@ -240,6 +243,7 @@ def run_sweep(
     """
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
+    table_dir = Path(table_dir) if table_dir is not None else out
     rows: dict[SweepRun, dict] = {}
     todo = []
     for run, config in configs.items():
@@ -250,7 +254,7 @@ def run_sweep(
         else:
             rows[run] = _row(run, config, "pending", 0)
             todo.append(run)
-    _write(rows, out)
+    _write(rows, table_dir)
     if not todo:
         return list(rows.values())
 
@@ -289,15 +293,16 @@ def run_sweep(
                 rows[run] = _row(run, configs[run], "finished", attempts[run], summary)
                 bar.update(1)
                 bar.set_postfix(last=f"{run.name} {summary['train_return']:.2f}")
-            _write(rows, out)
+            _write(rows, table_dir)
     finally:
         bar.close()
         for ref in pending:  # interrupted: the runs in flight resume from their checkpoints
             ray.cancel(ref, force=True)
-        _write(rows, out)
+        _write(rows, table_dir)
     failed = sum(r["status"] == "failed" for r in rows.values())
     print(
         f"sweep: {len(runs) - failed}/{len(runs)} runs finished "
-        f"({len(todo)} run now, {time.perf_counter() - start:.0f} s); table in {out}/results.csv"
+        f"({len(todo)} run now, {time.perf_counter() - start:.0f} s); "
+        f"table in {table_dir}/results.csv"
     )
     return list(rows.values())
