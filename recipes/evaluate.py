@@ -8,7 +8,6 @@ rate. ``--gif`` also saves one episode as an animated GIF (MiniGrid: the full gr
 agent's view highlighted; MiniWorld: the agent's first-person view).
 """
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -16,12 +15,8 @@ import torch
 
 from torchrl_dcrl.envs import simulator_of
 from torchrl_dcrl.training import CheckpointError, env_kwargs, evaluate
+from torchrl_dcrl.training.config import OneLineParser
 from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
-
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _frame(env, config):

@@ -12,7 +12,6 @@ The script checks the export: both actors play the same envs (without the state)
 ``--check-steps`` steps, and the exported one must choose the training actor's actions.
 """
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -21,12 +20,8 @@ from torchrl.envs import ExplorationType, set_exploration_type
 
 from torchrl_dcrl.deploy import export_actor, load_actor
 from torchrl_dcrl.training import CheckpointError, env_kwargs
+from torchrl_dcrl.training.config import OneLineParser
 from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
-
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def main(argv=None) -> int:

@@ -19,11 +19,12 @@ import argparse
 import sys
 
 from torchrl_dcrl.training import ConfigError, a2c_defaults, ppo_defaults
+from torchrl_dcrl.training.config import OneLineParser
 from torchrl_dcrl.training.sweep import make_grid, parse_overrides, run_sweep
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="sweep.py",
         description=__doc__.splitlines()[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,

@@ -11,6 +11,7 @@ from typing import Any, Literal
 __all__ = [
     "ALGORITHMS",
     "ConfigError",
+    "OneLineParser",
     "TrainConfig",
     "a2c_defaults",
     "env_kwargs",
@@ -222,8 +223,18 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage block
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line (no usage block), exit status 2.
+
+    Examples:
+        >>> parser = OneLineParser(prog="evaluate.py")
+        >>> _ = parser.add_argument("--episodes", type=int)
+        >>> parser.parse_args(["--episodes", "3"]).episodes
+        3
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print ``<prog>: error: <message> (see --help)`` and exit with status 2."""
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
@@ -236,7 +247,7 @@ def parse_args(
     overrides the dataclass defaults. Bad values exit with status 2 and a one-line message.
     """
     defaults = {**(defaults or {})}
-    parser = _OneLineParser(
+    parser = OneLineParser(
         prog=prog,
         description=TrainConfig.__doc__,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
