@@ -267,6 +267,22 @@ def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int)
     return "\n".join(lines) + "\n"
 
 
+def _trailing_mean(steps, values, grid, window: float):
+    """At each grid point, the mean of the values logged in the ``window`` frames up to it.
+
+    A point with nothing logged in its window takes the last value logged before it (the
+    first value before the first log).
+    """
+    import numpy as np
+
+    steps, values = np.asarray(steps, dtype=float), np.asarray(values, dtype=float)
+    sums = np.concatenate([[0.0], np.cumsum(values)])
+    hi = np.searchsorted(steps, grid, side="right")
+    lo = np.minimum(np.searchsorted(steps, grid - window, side="right"), hi - 1).clip(0)
+    hi = np.maximum(hi, lo + 1)
+    return (sums[hi] - sums[lo]) / (hi - lo)
+
+
 def _plot(curves, games, methods, path: Path, suite: str) -> None:
     import matplotlib
 
@@ -283,7 +299,7 @@ def _plot(curves, games, methods, path: Path, suite: str) -> None:
             if not runs:
                 continue
             grid = np.linspace(0, min(r[0][-1] for r in runs), 50)
-            ys = np.array([np.interp(grid, r[0], r[1]) for r in runs])
+            ys = np.array([_trailing_mean(r[0], r[1], grid, grid[-1] / 20) for r in runs])
             mean = ys.mean(0)
             se = ys.std(0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else np.zeros_like(mean)
             ax.plot(grid, mean, label=method)
@@ -295,7 +311,9 @@ def _plot(curves, games, methods, path: Path, suite: str) -> None:
         ax.axis("off")
     axes.flat[0].set_ylabel("training return")
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle(f"suite {suite}: mean +- s.e. over seeds")
+    fig.suptitle(
+        f"suite {suite}: training return (mean of the last 5 % of frames), mean +- s.e. over seeds"
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

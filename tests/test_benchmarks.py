@@ -109,3 +109,19 @@ def test_suite_names_shared_runs_after_the_suite_they_run_in():
     assert runs[1].algo == "uaac" and runs[0].overrides == (("beta", 1 / 3),)
     at_view_5 = suite["runs_of"]("ablation", ["G"], ["orc_critic_only"], [4], 100_000, 5)
     assert [r.name for r in at_view_5] == ["ablation/G/orc_critic_only/seed4"]
+
+
+def test_curves_are_trailing_means_over_a_frame_window():
+    import numpy as np
+
+    trailing_mean = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["_trailing_mean"]
+    rng = np.random.default_rng(0)
+    steps = np.sort(rng.choice(np.arange(1, 1000), size=60, replace=False))
+    values = rng.normal(size=60)
+    grid, window = np.linspace(0, 1200, 31), 75.0
+    expected = []
+    for g in grid:  # by hand: the values logged in (g - window, g], else the last one before
+        inside = [v for s, v in zip(steps, values, strict=True) if g - window < s <= g]
+        before = [v for s, v in zip(steps, values, strict=True) if s <= g]
+        expected.append(np.mean(inside) if inside else (before[-1] if before else values[0]))
+    np.testing.assert_allclose(trailing_mean(steps, values, grid, window), expected)
