@@ -123,8 +123,10 @@ def home(suite: str, method: str, frames: int, view: int) -> tuple[str, str]:
     and view (the runs are then identical); at any other budget or view it is run in its own.
     """
     other = SHARED.get(suite, {}).get(method)
-    if other and frames == SUITES[suite][1] == SUITES[other[0]][1] and view == DEFAULT_VIEW:
-        return other
+    if other and view == DEFAULT_VIEW:
+        (defaults, budget, *_), (other_defaults, other_budget, *_) = SUITES[suite], SUITES[other[0]]
+        if defaults is other_defaults and budget == other_budget == frames:
+            return other
     return suite, method
 
 
@@ -212,8 +214,8 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             + " | ".join(average)
             + " |"
         )
-    shared = {m: home(suite, m, frames, view) for m in methods}
-    shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in shared.items() if o != suite]
+    homes = {m: home(suite, m, frames, view) for m in methods}
+    shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes.items() if o != suite]
     if shared:
         lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
     table = "\n".join(lines) + "\n"
