@@ -173,8 +173,8 @@ def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads:
 
 
 def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str:
-    """The suite's table (written to ``<out>/<suite>/results.md``) and ``curves.png``."""
-    rows, curves = {}, {}
+    """The suite's tables (written to ``<out>/<suite>/results.md``) and ``curves.png``."""
+    rows, curves, speed = {}, {}, {}
     for game in games:
         for method in methods:
             cell = cell_dir(out, suite, game, method, frames, view)
@@ -186,8 +186,9 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             )
             curves[game, method] = [
                 read_scalar(p.parent / "metrics" / "scalars", "train/episode_return")
-                for p in cell.glob("seed*/summary.json")
+                for p in sorted(cell.glob("seed*/summary.json"))
             ]
+            speed[game, method] = mean_se([curve_mean(*c, frames) for c in curves[game, method]])
     fmt = lambda ms: "-" if math.isnan(ms[0]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"  # noqa: E731
     lines = [
         f"### Suite `{suite}`: training return (last 100 episodes) / eval return "
@@ -214,6 +215,22 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             + " | ".join(average)
             + " |"
         )
+    lines += [
+        "",
+        f"### Suite `{suite}`: learning speed, the mean height of the training-return curve over "
+        "the budget (area under the curve / frames), mean +- s.e. over seeds",
+        "",
+        "| game | " + " | ".join(methods) + " |",
+        "|---" * (len(methods) + 1) + "|",
+    ]
+    for game in games:
+        cells = [fmt(speed[game, m]) for m in methods]
+        lines.append(f"| {game.removeprefix('MiniGrid-')} | " + " | ".join(cells) + " |")
+    average = [
+        f"{statistics.fmean(speed[g, m][0] for g in common):.2f}" if common else "-"
+        for m in methods
+    ]
+    lines.append(f"| **mean over the {len(common)} games all ran** | " + " | ".join(average) + " |")
     homes = {m: home(suite, m, frames, view) for m in methods}
     shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes.items() if o != suite]
     if shared:
@@ -283,6 +300,20 @@ def _trailing_mean(steps, values, grid, window: float):
     lo = np.minimum(np.searchsorted(steps, grid - window, side="right"), hi - 1).clip(0)
     hi = np.maximum(hi, lo + 1)
     return (sums[hi] - sums[lo]) / (hi - lo)
+
+
+def curve_mean(steps, values, frames: int, points: int = 50) -> float:
+    """The mean height over ``(0, frames]`` of a run's plotted curve (NaN without data).
+
+    The curve is the training return averaged over the last 5 % of the budget
+    (:func:`_trailing_mean`), read at ``points`` evenly spaced frame counts.
+    """
+    if not steps:
+        return math.nan
+    import numpy as np
+
+    grid = np.linspace(frames / points, frames, points)
+    return float(_trailing_mean(steps, values, grid, frames / 20).mean())
 
 
 def _plot(curves, games, methods, path: Path, suite: str) -> None:

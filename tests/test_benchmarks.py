@@ -50,6 +50,8 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     ]
     out = run(*args)
     assert "| Empty-Random-6x6-v0 |" in out and "(n=2)" in out
+    speed = out[out.index("learning speed") :].splitlines()
+    assert next(x for x in speed if x.startswith("| Empty-Random-6x6-v0 |")).count("+-") == 2
     summaries = sorted(tmp_path.glob("ablation/*/*/seed*/summary.json"))
     assert len(summaries) == 4
     stamps = [p.stat().st_mtime_ns for p in summaries]
@@ -125,3 +127,14 @@ def test_curves_are_trailing_means_over_a_frame_window():
         before = [v for s, v in zip(steps, values, strict=True) if s <= g]
         expected.append(np.mean(inside) if inside else (before[-1] if before else values[0]))
     np.testing.assert_allclose(trailing_mean(steps, values, grid, window), expected)
+
+
+def test_learning_speed_is_the_mean_height_of_the_curve():
+    curve_mean = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["curve_mean"]
+    steps = list(range(10, 1001, 10))  # a return of 0 up to frame 600, 1 after it
+    values = [float(s > 600) for s in steps]
+    # the curve at frame f averages the logs in (f - 50, f]: 0 up to 600, 1 from 650 on, and at
+    # 620, 640 (of the 50 points f = 20, 40, ..., 1000) 2/5 and 4/5 of the window is past 600
+    expected = (18 * 1.0 + 0.4 + 0.8) / 50
+    assert abs(curve_mean(steps, values, 1000) - expected) < 1e-12
+    assert curve_mean([], [], 1000) != curve_mean([], [], 1000)  # NaN without data
