@@ -22,6 +22,8 @@ import argparse
 import dataclasses
 import json
 import math
+import re
+import shutil
 import statistics
 import traceback
 from pathlib import Path
@@ -352,6 +354,30 @@ def _plot(curves, games, methods, path: Path, suite: str) -> None:
     plt.close(fig)
 
 
+def _split_doc(doc: Path, suite: str) -> tuple[str, str]:
+    """``doc`` up to and including its start marker, and from its end marker on."""
+    start, end = f"<!-- suite:{suite} -->", f"<!-- /suite:{suite} -->"
+    text = doc.read_text() if doc.is_file() else ""
+    if text.count(start) != 1 or text.count(end) != 1 or text.index(start) > text.index(end):
+        raise SystemExit(f"--doc {doc}: needs one '{start}' ... '{end}' pair")
+    head, rest = text.split(start)
+    return head + start, end + rest.split(end, 1)[1]
+
+
+def update_doc(doc: Path, suite: str, table: str, curves: Path) -> None:
+    """Put ``table`` between the ``<!-- suite:NAME -->`` markers of ``doc``; copy the curves.
+
+    The curves go to ``<doc dir>/results/<suite>_curves.png``. The markers must be there (one
+    pair), so a typo cannot write the tables somewhere unseen.
+    """
+    head, tail = _split_doc(doc, suite)
+    # the doc has its own section headings: the tables' titles become bold lines
+    body = re.sub(r"^### Suite `[^`]+`: (.*)$", r"**\1**", table.strip(), flags=re.M)
+    doc.write_text(f"{head}\n{body}\n{tail}")
+    (doc.parent / "results").mkdir(exist_ok=True)
+    shutil.copyfile(curves, doc.parent / "results" / f"{suite}_curves.png")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--suite", choices=list(SUITES), default="a2c")
@@ -366,6 +392,13 @@ def main() -> None:
         "--compare", default="", metavar="A,B", help="also print B - A paired by seed"
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (and CPUs) per run")
+    parser.add_argument(
+        "--doc",
+        default="",
+        metavar="MD",
+        help="also write the tables into MD between its <!-- suite:NAME --> markers and the "
+        "curves to <MD dir>/results/NAME_curves.png (e.g. docs/results.md)",
+    )
     args = parser.parse_args()
     _, frames, games, overrides = SUITES[args.suite]
     games = args.games.split(",") if args.games else games
@@ -378,11 +411,16 @@ def main() -> None:
     if args.compare and (len(args.compare.split(",")) != 2 or
                          not set(args.compare.split(",")) <= set(methods)):  # fmt: skip
         parser.error(f"--compare needs two of the methods {methods}, got {args.compare!r}")
+    if args.doc:
+        _split_doc(Path(args.doc), args.suite)  # a bad --doc fails now, not after the runs
     if not args.report_only:
         failures = run_all(args.suite, games, methods, seeds, frames, out, view, args.threads)
         for failure in failures:
             print(f"FAILED {failure}")
-    print(report(args.suite, games, methods, out, frames, view))
+    table = report(args.suite, games, methods, out, frames, view)
+    print(table)
+    if args.doc:
+        update_doc(Path(args.doc), args.suite, table, out / args.suite / "curves.png")
     if args.compare:
         a, b = args.compare.split(",")
         print(paired(args.suite, games, a, b, out, frames, view))

@@ -60,6 +60,16 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert [p.stat().st_mtime_ns for p in summaries] == stamps
     assert "`dcrl_state` - `beta1-2`, paired by seed" in again and "| **all pairs** | 2 |" in again
     assert (tmp_path / "ablation" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    # --doc writes the tables between the suite's markers, keeps the rest, copies the curves
+    doc = tmp_path / "docs" / "results.md"
+    doc.parent.mkdir()
+    doc.write_text("# Results\n<!-- suite:ablation -->\nstale\n<!-- /suite:ablation -->\nend\n")
+    run(*args, "--report-only", "--doc", str(doc))
+    text = doc.read_text()
+    assert text.startswith("# Results\n<!-- suite:ablation -->\n**training return (last 100")
+    assert "stale" not in text and text.endswith("<!-- /suite:ablation -->\nend\n")
+    assert "| Empty-Random-6x6-v0 |" in text and "### Suite" not in text
+    assert (doc.parent / "results" / "ablation_curves.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_suite_runs_sequentially_without_ray(tmp_path):
@@ -138,3 +148,16 @@ def test_learning_speed_is_the_mean_height_of_the_curve():
     expected = (18 * 1.0 + 0.4 + 0.8) / 50
     assert abs(curve_mean(steps, values, 1000) - expected) < 1e-12
     assert curve_mean([], [], 1000) != curve_mean([], [], 1000)  # NaN without data
+
+
+def test_suite_refuses_a_doc_without_its_markers_before_running(tmp_path):
+    doc = tmp_path / "results.md"
+    doc.write_text("<!-- suite:a2c -->\n<!-- /suite:a2c -->\n")
+    result = subprocess.run(
+        [sys.executable, "benchmarks/suite.py", "--suite", "ppo", "--out", str(tmp_path),
+         "--frames", "256", "--doc", str(doc)],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "needs one '<!-- suite:ppo -->' ... '<!-- /suite:ppo -->' pair" in result.stderr
+    assert not (tmp_path / "ppo").exists()  # nothing was run
