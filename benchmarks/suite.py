@@ -102,11 +102,11 @@ SHARED = {
 
 
 def mean_se(values: list[float]) -> tuple[float, float]:
-    """Mean and standard error of the mean (0 for one value)."""
+    """Mean and standard error of the mean (NaN for one value: no spread is known)."""
     values = [v for v in values if not math.isnan(v)]
     if not values:
         return math.nan, math.nan
-    se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else 0.0
+    se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan
     return statistics.fmean(values), se
 
 
@@ -191,7 +191,12 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
                 for p in sorted(cell.glob("seed*/summary.json"))
             ]
             speed[game, method] = mean_se([curve_mean(*c, frames) for c in curves[game, method]])
-    fmt = lambda ms: "-" if math.isnan(ms[0]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"  # noqa: E731
+
+    def fmt(ms: tuple[float, float]) -> str:
+        if math.isnan(ms[0]):
+            return "-"
+        return f"{ms[0]:.2f}" if math.isnan(ms[1]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"
+
     lines = [
         f"### Suite `{suite}`: training return (last 100 episodes) / eval return "
         "without the state, mean +- s.e. over seeds",

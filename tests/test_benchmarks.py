@@ -105,7 +105,7 @@ def test_suite_reads_shared_cells_from_the_other_suite_only_at_its_budget(tmp_pa
     out = run("benchmarks/suite.py", *common, "--methods", "beta1-3,beta1-2")
     row = next(line for line in out.splitlines() if line.startswith("| DoorKey-5x5-v0 |"))
     assert row.split(" | ")[1:] == [
-        "0.10 +- 0.00 / 0.20 +- 0.00 (n=1)",
+        "0.10 / 0.20 (n=1)",  # one seed: no standard error
         "0.60 +- 0.10 / 0.50 +- 0.10 (n=2) |",
     ]
     assert "`beta1-2` = `a2c/dcrl`" in out
