@@ -197,47 +197,35 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             return "-"
         return f"{ms[0]:.2f}" if math.isnan(ms[1]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"
 
-    lines = [
-        f"### Suite `{suite}`: training return (last 100 episodes) / eval return "
-        "without the state, mean +- s.e. over seeds",
-        "",
-        "| game | " + " | ".join(methods) + " |",
-        "|---" * (len(methods) + 1) + "|",
-    ]
-    for game in games:
-        cells = [
-            f"{fmt(rows[game, m][0])} / {fmt(rows[game, m][1])} (n={rows[game, m][2]})"
-            for m in methods
-        ]
-        lines.append(f"| {game.removeprefix('MiniGrid-')} | " + " | ".join(cells) + " |")
     # averaged over the games every method has run, so that the means compare the same games
     common = [g for g in games if all(not math.isnan(rows[g, m][0][0]) for m in methods)]
-    for column, label in ((0, "train"), (1, "eval")):
-        average = [
-            f"{statistics.fmean(rows[g, m][column][0] for g in common):.2f}" if common else "-"
-            for m in methods
-        ]
-        lines.append(
-            f"| **mean over the {len(common)} games all ran ({label})** | "
-            + " | ".join(average)
-            + " |"
-        )
-    lines += [
-        "",
-        f"### Suite `{suite}`: learning speed, the mean height of the training-return curve over "
-        "the budget (area under the curve / frames), mean +- s.e. over seeds",
-        "",
-        "| game | " + " | ".join(methods) + " |",
-        "|---" * (len(methods) + 1) + "|",
-    ]
-    for game in games:
-        cells = [fmt(speed[game, m]) for m in methods]
-        lines.append(f"| {game.removeprefix('MiniGrid-')} | " + " | ".join(cells) + " |")
-    average = [
-        f"{statistics.fmean(speed[g, m][0] for g in common):.2f}" if common else "-"
-        for m in methods
-    ]
-    lines.append(f"| **mean over the {len(common)} games all ran** | " + " | ".join(average) + " |")
+
+    def table(title: str, cell, averages: dict[str, object]) -> list[str]:
+        """A markdown table: a row per game of ``cell(game, method)``, then the averages."""
+        lines = [f"### Suite `{suite}`: {title}", "", "| game | " + " | ".join(methods) + " |"]
+        lines.append("|---" * (len(methods) + 1) + "|")
+        for game in games:
+            cells = " | ".join(cell(game, m) for m in methods)
+            lines.append(f"| {game.removeprefix('MiniGrid-')} | {cells} |")
+        for label, value in averages.items():
+            means = [f"{statistics.fmean(value(g, m) for g in common):.2f}" if common else "-"
+                     for m in methods]  # fmt: skip
+            lines.append(f"| **mean over the {len(common)} games all ran{label}** | "
+                         + " | ".join(means) + " |")  # fmt: skip
+        return lines
+
+    lines = table(
+        "training return (last 100 episodes) / eval return without the state, "
+        "mean +- s.e. over seeds",
+        lambda g, m: f"{fmt(rows[g, m][0])} / {fmt(rows[g, m][1])} (n={rows[g, m][2]})",
+        {" (train)": lambda g, m: rows[g, m][0][0], " (eval)": lambda g, m: rows[g, m][1][0]},
+    )
+    lines += [""] + table(
+        "learning speed, the mean height of the training-return curve over the budget "
+        "(area under the curve / frames), mean +- s.e. over seeds",
+        lambda g, m: fmt(speed[g, m]),
+        {"": lambda g, m: speed[g, m][0]},
+    )
     homes = {m: home(suite, m, frames, view) for m in methods}
     shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes.items() if o != suite]
     if shared:
