@@ -214,14 +214,18 @@ def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     torch.manual_seed(0)
     agent = build_agent(config)
     batches = {}
-    for kind in ("ray", "single"):
+    for name, kind in (("ray", "ray"), ("ray again", "ray"), ("single", "single")):
         config.collector = kind
         collector = _collector(config, agent, 2 * config.frames_per_batch, seed=1)
-        batches[kind] = [agent.memory(_as_sequences(b.clone())) for b in collector]
+        batches[name] = [agent.memory(_as_sequences(b.clone())) for b in collector]
         collector.shutdown()
         agent.memory.reset()
     ray_batches, local = batches["ray"], batches["single"]
     assert len(ray_batches) == 2 and ray_batches[0].shape == local[0].shape == (4, 16)
+    for first, again in zip(ray_batches, batches["ray again"], strict=True):
+        # the workers' RNGs are seeded: one seed, the same actions and episodes
+        assert torch.equal(first["action"], again["action"])
+        assert torch.equal(first["is_init"], again["is_init"])
     keys = lambda td: set(td.exclude("collector").keys(True, True))  # noqa: E731
     assert keys(ray_batches[0]) == keys(local[0])
     batch = torch.cat(ray_batches, 1)  # two consecutive batches of the same envs

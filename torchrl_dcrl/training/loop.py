@@ -81,6 +81,17 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def _make_worker_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
+    """:func:`_make_env` run inside a Ray worker, which first seeds the worker's own RNGs.
+
+    A Ray collector seeds its envs only; the policy samples its actions from the worker
+    process's global torch RNG, unseeded otherwise, so two runs of one seed would differ.
+    (TorchRL's ``MultiCollector`` seeds its worker processes itself.)
+    """
+    _seed_everything(seed)
+    return _make_env(config, num_envs, seed, policy)
+
+
 def _optimizer(config: TrainConfig, params) -> torch.optim.Optimizer:
     if config.optimizer == "rmsprop":
         return torch.optim.RMSprop(
@@ -112,8 +123,9 @@ def _logger(config: TrainConfig, log_dir: Path):
 
 def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
     per_worker = config.num_envs // config.num_workers
+    maker = _make_worker_env if config.collector == "ray" else _make_env
     makers = [
-        partial(_make_env, config, per_worker, seed + 1000 * w, agent.policy)
+        partial(maker, config, per_worker, seed + 1000 * w, agent.policy)
         for w in range(config.num_workers)
     ]
     if config.collector == "ray":
