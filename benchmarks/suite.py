@@ -180,7 +180,8 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
     for game in games:
         for method in methods:
             cell = cell_dir(out, suite, game, method, frames, view)
-            summaries = [json.loads(p.read_text()) for p in sorted(cell.glob("seed*/summary.json"))]
+            finished = sorted(cell.glob("seed*/summary.json"))
+            summaries = [json.loads(p.read_text()) for p in finished]
             rows[game, method] = (
                 mean_se([s["train_return"] for s in summaries]),
                 mean_se([s["eval_return"] for s in summaries]),
@@ -188,7 +189,7 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             )
             curves[game, method] = [
                 read_scalar(p.parent / "metrics" / "scalars", "train/episode_return")
-                for p in sorted(cell.glob("seed*/summary.json"))
+                for p in finished
             ]
             speed[game, method] = mean_se([curve_mean(*c, frames) for c in curves[game, method]])
 
