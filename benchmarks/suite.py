@@ -52,6 +52,8 @@ PPO_GAMES = [
     "MiniGrid-MemoryS7-v0",
 ]
 DEFAULT_VIEW = 3
+#: the training return whose first crossing :func:`frames_to` reports per run
+THRESHOLD = 0.8
 BETAS = {"beta1-5": 0.2, "beta1-3": 1 / 3, "beta1-2": 0.5, "beta2-3": 2 / 3, "beta4-5": 0.8}
 
 #: suite -> (recipe defaults, frames, games, {method name: config overrides})
@@ -176,7 +178,7 @@ def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads:
 
 def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str:
     """The suite's tables (written to ``<out>/<suite>/results.md``) and ``curves.png``."""
-    rows, curves, speed = {}, {}, {}
+    rows, curves, speed, reach = {}, {}, {}, {}
     for game in games:
         for method in methods:
             cell = cell_dir(out, suite, game, method, frames, view)
@@ -192,6 +194,13 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
                 for p in finished
             ]
             speed[game, method] = mean_se([curve_mean(*c, frames) for c in curves[game, method]])
+            reach[game, method] = [
+                (
+                    path.parent.name.removeprefix("seed"),
+                    frames_to(*c, frames, THRESHOLD) if c[0] else None,
+                )
+                for path, c in zip(finished, curves[game, method], strict=True)
+            ]
 
     def fmt(ms: tuple[float, float]) -> str:
         if math.isnan(ms[0]):
@@ -226,6 +235,21 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
         "(area under the curve / frames), mean +- s.e. over seeds",
         lambda g, m: fmt(speed[g, m]),
         {"": lambda g, m: speed[g, m][0]},
+    )
+
+    def seeds_reach(game: str, method: str) -> str:
+        hits = reach[game, method]
+
+        def one(f: float | None) -> str:
+            return "no log" if f is None else "never" if math.isnan(f) else f"{f / 1e3:.0f}k"
+
+        return ", ".join(f"{s}: {one(f)}" for s, f in hits) or "-"
+
+    lines += [""] + table(
+        f"frames until the training-return curve first reaches {THRESHOLD}, per seed "
+        "(seed: frames; never: not within the budget)",
+        seeds_reach,
+        {},
     )
     homes = {m: home(suite, m, frames, view) for m in methods}
     shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes.items() if o != suite]
@@ -310,6 +334,22 @@ def curve_mean(steps, values, frames: int, points: int = 50) -> float:
 
     grid = np.linspace(frames / points, frames, points)
     return float(_trailing_mean(steps, values, grid, frames / 20).mean())
+
+
+def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -> float:
+    """The first frame count at which a run's plotted curve reaches ``threshold`` (NaN: never).
+
+    The curve is the one of :func:`curve_mean` (the training return averaged over the last 5 %
+    of the budget), read at ``points`` evenly spaced frame counts in ``(0, frames]``: the answer
+    is one of them. It is the first crossing; the curve may fall back under afterwards.
+    """
+    if not steps:
+        return math.nan
+    import numpy as np
+
+    grid = np.linspace(frames / points, frames, points)
+    above = _trailing_mean(steps, values, grid, frames / 20) >= threshold
+    return float(grid[above.argmax()]) if above.any() else math.nan
 
 
 def _plot(curves, games, methods, path: Path, suite: str) -> None:

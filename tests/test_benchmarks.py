@@ -109,6 +109,9 @@ def test_suite_reads_shared_cells_from_the_other_suite_only_at_its_budget(tmp_pa
         "0.60 +- 0.10 / 0.50 +- 0.10 (n=2) |",
     ]
     assert "`beta1-2` = `a2c/dcrl`" in out
+    reach = out[out.index("first reaches 0.8") :].splitlines()
+    row = next(line for line in reach if line.startswith("| DoorKey-5x5-v0 |"))
+    assert row == "| DoorKey-5x5-v0 | 0: no log | 0: no log, 1: no log |"  # no metrics written
     # at another budget the cell is the ablation's own (nothing there yet)
     other = run("benchmarks/suite.py", *common, "--methods", "beta1-2", "--frames", "512")
     assert "- / - (n=0)" in other and "a2c/dcrl" not in other
@@ -148,6 +151,20 @@ def test_learning_speed_is_the_mean_height_of_the_curve():
     expected = (18 * 1.0 + 0.4 + 0.8) / 50
     assert abs(curve_mean(steps, values, 1000) - expected) < 1e-12
     assert curve_mean([], [], 1000) != curve_mean([], [], 1000)  # NaN without data
+
+
+def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it():
+    frames_to = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["frames_to"]
+    steps = list(range(10, 1001, 10))  # a return of 0 up to frame 600, 1 after it
+    values = [float(s > 600) for s in steps]
+    # the curve at f averages the logs in (f - 50, f]; on the grid f = 2, 4, ..., 1000 it is
+    # 3/5 at 638 (590..630) and first 4/5 at 640 (600..640), first 1 at 650 (610..650)
+    assert frames_to(steps, values, 1000, 0.8) == 640.0
+    assert frames_to(steps, values, 1000, 1.0) == 650.0
+    # on the grid 10, 20, ...: 2/5 at 620 (580..620), 3/5 at 630 (590..630)
+    assert frames_to(steps, values, 1000, 0.5, points=100) == 630.0
+    never = frames_to(steps, values, 1000, 1.5)
+    assert never != never  # NaN: not reached within the budget
 
 
 def test_suite_refuses_a_doc_without_its_markers_before_running(tmp_path):
