@@ -341,13 +341,16 @@ def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -
 
     The curve is the one of :func:`curve_mean` (the training return averaged over the last 5 %
     of the budget), read at ``points`` evenly spaced frame counts in ``(0, frames]``: the answer
-    is one of them. It is the first crossing; the curve may fall back under afterwards.
+    is one of them. It is the first crossing; the curve may fall back under afterwards. Points
+    before one full window (5 % of the budget) do not count: the first episodes to end are the
+    short ones, on most games the lucky successes, so an early curve over-states the return.
     """
     if not steps:
         return math.nan
     import numpy as np
 
     grid = np.linspace(frames / points, frames, points)
+    grid = grid[grid >= frames / 20 - 1e-9]
     above = _trailing_mean(steps, values, grid, frames / 20) >= threshold
     return float(grid[above.argmax()]) if above.any() else math.nan
 

@@ -163,6 +163,9 @@ def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it(
     assert frames_to(steps, values, 1000, 1.0) == 650.0
     # on the grid 10, 20, ...: 2/5 at 620 (580..620), 3/5 at 630 (590..630)
     assert frames_to(steps, values, 1000, 0.5, points=100) == 630.0
+    # a lucky first episode (the first to end are the short ones) counts only after one window
+    assert frames_to(steps, [1.0] + values[1:], 1000, 0.8) == 640.0
+    assert frames_to(steps, [1.0] * 5 + values[5:], 1000, 0.8) == 50.0  # (0, 50]: all 1
     never = frames_to(steps, values, 1000, 1.5)
     assert never != never  # NaN: not reached within the budget
 
