@@ -13,7 +13,8 @@ first in the order, so a partial suite covers every game. Each run writes its ow
 interrupted one resumes from its checkpoint, so a killed suite loses little. The
 report, ``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean
 training return of the last 100 episodes at the budget and the evaluation return without the
-state, each as mean +- standard error over seeds.
+state, each as mean +- standard error over seeds, the learning speed (the mean height of the
+training-return curve) and, per seed, the frames the curve takes to first reach 0.8.
 """
 
 from __future__ import annotations
