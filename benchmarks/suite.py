@@ -331,10 +331,7 @@ def curve_mean(steps, values, frames: int, points: int = 50) -> float:
     """
     if not steps:
         return math.nan
-    import numpy as np
-
-    grid = np.linspace(frames / points, frames, points)
-    return float(_trailing_mean(steps, values, grid, frames / 20).mean())
+    return float(_curve(steps, values, frames, points)[1].mean())
 
 
 def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -> float:
@@ -348,12 +345,17 @@ def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -
     """
     if not steps:
         return math.nan
+    grid, curve = _curve(steps, values, frames, points)
+    above = (curve >= threshold) & (grid >= frames / 20 - 1e-9)
+    return float(grid[above.argmax()]) if above.any() else math.nan
+
+
+def _curve(steps, values, frames: int, points: int):
+    """The grid of ``points`` frame counts in ``(0, frames]`` and the curve read there."""
     import numpy as np
 
     grid = np.linspace(frames / points, frames, points)
-    grid = grid[grid >= frames / 20 - 1e-9]
-    above = _trailing_mean(steps, values, grid, frames / 20) >= threshold
-    return float(grid[above.argmax()]) if above.any() else math.nan
+    return grid, _trailing_mean(steps, values, grid, frames / 20)
 
 
 def _plot(curves, games, methods, path: Path, suite: str) -> None:
