@@ -196,10 +196,7 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
             ]
             speed[game, method] = mean_se([curve_mean(*c, frames) for c in curves[game, method]])
             reach[game, method] = [
-                (
-                    path.parent.name.removeprefix("seed"),
-                    frames_to(*c, frames, THRESHOLD) if c[0] else None,
-                )
+                (path.parent.name.removeprefix("seed"), frames_to(*c, frames, THRESHOLD))
                 for path, c in zip(finished, curves[game, method], strict=True)
             ]
 
@@ -334,8 +331,10 @@ def curve_mean(steps, values, frames: int, points: int = 50) -> float:
     return float(_curve(steps, values, frames, points)[1].mean())
 
 
-def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -> float:
-    """The first frame count at which a run's plotted curve reaches ``threshold`` (NaN: never).
+def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -> float | None:
+    """The first frame count at which a run's plotted curve reaches ``threshold``.
+
+    NaN if it never does within ``frames``, None if nothing was logged.
 
     The curve is the one of :func:`curve_mean` (the training return averaged over the last 5 %
     of the budget), read at ``points`` evenly spaced frame counts in ``(0, frames]``: the answer
@@ -344,7 +343,7 @@ def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -
     short ones, on most games the lucky successes, so an early curve over-states the return.
     """
     if not steps:
-        return math.nan
+        return None
     grid, curve = _curve(steps, values, frames, points)
     above = (curve >= threshold) & (grid >= frames / 20 - 1e-9)
     return float(grid[above.argmax()]) if above.any() else math.nan

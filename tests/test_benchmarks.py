@@ -168,6 +168,7 @@ def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it(
     assert frames_to(steps, [1.0] * 5 + values[5:], 1000, 0.8) == 50.0  # (0, 50]: all 1
     never = frames_to(steps, values, 1000, 1.5)
     assert never != never  # NaN: not reached within the budget
+    assert frames_to([], [], 1000, 0.8) is None  # nothing logged: not "never"
 
 
 def test_suite_refuses_a_doc_without_its_markers_before_running(tmp_path):
