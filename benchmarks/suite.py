@@ -3,6 +3,7 @@
     python benchmarks/suite.py --suite a2c                 # all 8 games x 5 methods x 3 seeds
     python benchmarks/suite.py --suite a2c --games MiniGrid-DoorKey-5x5-v0 --seeds 0,1
     python benchmarks/suite.py --suite ablation
+    python benchmarks/suite.py --suite recheck --seeds 0,1,2,3,4   # after the input fix
     python benchmarks/suite.py --suite a2c --report-only   # tables and curves from finished runs
 
 The runs go through the sweep runner of ``recipes/sweep.py`` (``torchrl_dcrl.training.sweep``):
@@ -74,6 +75,14 @@ SUITES = {
         500_000,
         PPO_GAMES,
         {a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")},
+    ),
+    # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
+    # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
+    "recheck": (
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
     ),
     # two games of the A2C suite that some method learns at 1e5 frames (an ablation on a game
     # nobody learns, such as Unlock, measures nothing); see docs/results.md

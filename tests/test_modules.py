@@ -136,7 +136,7 @@ def test_dual_loss_on_collected_sequences_has_ratio_one():
 
 @pytest.mark.parametrize("side, expected", [((3, 3), 256), ((7, 7), 64), ((7, 3), 768)])
 def test_grid_encoder_fits_small_and_non_square_grids(side, expected):
-    encoder = GridEncoder(*side)
+    encoder = GridEncoder(*side, low=torch.zeros(3), high=torch.tensor([10, 5, 3]))
     assert encoder.out_features == expected
     out = encoder(torch.zeros(2, 5, *side, 3, dtype=torch.uint8))
     assert out.shape == (2, 5, expected)

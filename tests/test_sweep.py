@@ -27,7 +27,7 @@ from torchrl_dcrl.training.sweep import (
 )
 
 ROOT = Path(__file__).parents[1]
-ENV = "MiniGrid-Empty-Random-6x6-v0"
+ENV = "MiniGrid-LavaGapS5-v0"  # random walks end in the lava: episodes finish early
 BASE = {
     **a2c_defaults(),
     "num_envs": 4,

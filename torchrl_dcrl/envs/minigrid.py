@@ -11,16 +11,31 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_dcrl.envs.vector import batched_privileged_env
 
-__all__ = ["MiniGridPrivileged", "encode_full_grid", "make_minigrid_env"]
+__all__ = ["MiniGridPrivileged", "code_space", "encode_full_grid", "make_minigrid_env"]
 
 try:
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
-    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
+    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
     from minigrid.minigrid_env import MiniGridEnv
 except ImportError:  # pragma: no cover - reported by make_minigrid_env
     MiniGridEnv = None
 
 _FULL_GRID = "full_grid"
+
+
+def code_space(width: int, height: int) -> gym.spaces.Box:
+    """The space of a MiniGrid grid of ``(object, color, state)`` codes, with their true ranges.
+
+    MiniGrid declares its images as ``Box(0, 255)``; the codes are much smaller: object types
+    0-10, colors 0-5, and in the third channel a door's state (0-2) or, in the agent's cell of
+    the full grid, its direction (0-3). The encoders condition each channel from these bounds
+    (docs/algorithm.md, decision 14), so they must be the real ones.
+    """
+    high = np.array(
+        [max(OBJECT_TO_IDX.values()), max(COLOR_TO_IDX.values()), max(*STATE_TO_IDX.values(), 3)],
+        dtype=np.uint8,
+    )
+    return gym.spaces.Box(0, np.broadcast_to(high, (width, height, 3)).copy(), dtype=np.uint8)
 
 
 def encode_full_grid(env: MiniGridEnv) -> np.ndarray:
@@ -52,9 +67,9 @@ class MiniGridPrivileged(gym.ObservationWrapper):
         grid = self.unwrapped
         self.observation_space = gym.spaces.Dict(
             {
-                "observation": env.observation_space["image"],
+                "observation": code_space(*env.observation_space["image"].shape[:2]),
                 "direction": env.observation_space["direction"],
-                _FULL_GRID: gym.spaces.Box(0, 255, (grid.width, grid.height, 3), np.uint8),
+                _FULL_GRID: code_space(grid.width, grid.height),
             }
         )
 

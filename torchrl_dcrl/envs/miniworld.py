@@ -64,7 +64,8 @@ class MiniWorldPrivileged(gym.Wrapper):
                 env.reset(seed=0)
                 max_entities = len(self._others())
             self.max_entities = max_entities
-            state_space = gym.spaces.Box(-np.inf, np.inf, (4 + 3 * max_entities,), np.float32)
+            # every entry is scaled to [-1, 1] (positions in the room's bounds, cos, sin, flags)
+            state_space = gym.spaces.Box(-1.0, 1.0, (4 + 3 * max_entities,), np.float32)
         else:
             state_space = env.observation_space  # the top view at the observation's size
         self.observation_space = gym.spaces.Dict(

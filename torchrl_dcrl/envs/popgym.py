@@ -47,9 +47,11 @@ class PopgymPrivileged(gym.Wrapper):
                 _MARKOV_STATE: gym.spaces.flatten_space(base.state_space),
             }
         )
+        # float32 boxes that keep each entry's bounds (one-hot parts in [0, 1], a cart's position
+        # in +-4.8, its velocity unbounded): the encoders scale from them (decision 14)
         self.observation_space = gym.spaces.Dict(
             {
-                k: gym.spaces.Box(-np.inf, np.inf, s.shape, np.float32)
+                k: gym.spaces.Box(s.low.astype(np.float32), s.high.astype(np.float32))
                 for k, s in self.observation_space.items()
             }
         )

@@ -1,6 +1,11 @@
 """Networks as TensorDict modules: encoders, the recurrent actor, the critics, Oracle Guiding."""
 
-from torchrl_dcrl.modules.encoders import GridEncoder, ImageEncoder, ObservationEncoder
+from torchrl_dcrl.modules.encoders import (
+    GridEncoder,
+    ImageEncoder,
+    ObservationEncoder,
+    VectorEncoder,
+)
 from torchrl_dcrl.modules.memory import RecordRecurrentStates
 from torchrl_dcrl.modules.networks import (
     collector_policy,
@@ -25,6 +30,7 @@ __all__ = [
     "ObservationEncoder",
     "OracleGuidance",
     "RecordRecurrentStates",
+    "VectorEncoder",
     "collector_policy",
     "make_actor",
     "make_history_critic",

@@ -9,11 +9,23 @@ import torch
 from torch import nn
 from torchrl.data import TensorSpec
 
-__all__ = ["GridEncoder", "ImageEncoder", "ObservationEncoder", "orthogonal_init"]
+__all__ = [
+    "EMBEDDING_NORMS",
+    "GRID_CODINGS",
+    "GridEncoder",
+    "ImageEncoder",
+    "ObservationEncoder",
+    "VectorEncoder",
+    "code_bounds",
+    "orthogonal_init",
+]
 
 #: Images whose sides are all at most this are MiniGrid-style grids of integer codes; larger
 #: ones are RGB frames (MiniWorld renders 60x80).
 MAX_GRID_SIDE = 32
+
+#: A vector bound at or beyond this magnitude counts as no bound (symlog instead of scaling).
+UNBOUNDED = 1e10
 
 
 def orthogonal_init(module: nn.Module, gain: float = math.sqrt(2)) -> nn.Module:
@@ -36,25 +48,90 @@ def _flatten_batch(x: torch.Tensor, event_dims: int) -> tuple[torch.Tensor, torc
     return x.reshape(-1, *x.shape[x.ndim - event_dims :]), batch
 
 
-class GridEncoder(nn.Module):
-    """The MiniGrid CNN of DCRL's authors: three 2x2 convolutions (16/32/64) with ReLU.
+#: How a grid of integer codes enters the conv stack (docs/algorithm.md, decision 14).
+GRID_CODINGS = ("scale", "embed")
 
-    Input ``[*B, W, H, 3]`` cells of integer codes (object, color, state). Grids with both
-    sides >= 7 use the rl-starter-files layout (a 2x2 max-pool after the first convolution);
-    smaller ones (a 3x3 view, KeyCorridorS3R1's 7x3 grid) would shrink to nothing, so the pool
-    is dropped and the first convolution pads by one.
+
+def code_bounds(spec: TensorSpec) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-channel ``(low, high)`` of an integer grid spec ``[W, H, C]``, as int64 tensors.
+
+    The bounds come from the spec's box (the lowest low and highest high over the cells); a
+    spec without finite bounds is an error, since the codes' scale would be anybody's guess.
+    """
+    space = getattr(spec, "space", None)
+    low, high = getattr(space, "low", None), getattr(space, "high", None)
+    if low is None or high is None:
+        raise ValueError(
+            "an integer grid needs a bounded spec (Bounded with low/high), got "
+            f"{type(spec).__name__}"
+        )
+    low = torch.as_tensor(low).expand(spec.shape).reshape(-1, spec.shape[-1]).amin(0)
+    high = torch.as_tensor(high).expand(spec.shape).reshape(-1, spec.shape[-1]).amax(0)
+    if not (torch.isfinite(low.double()).all() and torch.isfinite(high.double()).all()):
+        raise ValueError(f"an integer grid needs finite bounds, got low {low} and high {high}")
+    return low.long(), high.long()
+
+
+class GridEncoder(nn.Module):
+    """The MiniGrid CNN of DCRL's authors (2x2 convolutions, 16/32/64) on conditioned codes.
+
+    Input ``[*B, W, H, C]`` cells of integer codes (MiniGrid: object, color, state), each
+    channel in ``[low_c, high_c]``. ``coding="scale"`` maps channel c to
+    ``(x - low_c) / (high_c - low_c)`` in [0, 1]; ``coding="embed"`` looks each channel's code
+    up in its own learned table (``embedding_dim`` per channel, as BabyAI's models embed
+    MiniGrid's codes) and stacks the tables' outputs as the conv's input channels. Raw codes
+    (up to 10) would put the conv's outputs at the scale of the codes. Grids with both sides
+    >= 7 use the rl-starter-files layout (a 2x2 max-pool after the first convolution); smaller
+    ones (a 3x3 view, KeyCorridorS3R1's 7x3 grid) would shrink to nothing, so the pool is
+    dropped and the first convolution pads by one.
+
+    Args:
+        width: grid width.
+        height: grid height.
+        low: per-channel lowest code, ``[C]`` (see :func:`code_bounds`).
+        high: per-channel highest code, ``[C]``.
+        coding: ``"scale"`` or ``"embed"``.
+        embedding_dim: features per channel with ``coding="embed"``.
 
     Examples:
         >>> import torch
-        >>> GridEncoder(3, 3)(torch.zeros(5, 3, 3, 3, dtype=torch.uint8)).shape
+        >>> enc = GridEncoder(3, 3, torch.zeros(3), torch.tensor([10, 5, 3]))
+        >>> enc(torch.zeros(5, 3, 3, 3, dtype=torch.uint8)).shape
         torch.Size([5, 256])
     """
 
-    def __init__(self, width: int, height: int, channels: int = 3) -> None:
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        low: torch.Tensor,
+        high: torch.Tensor,
+        coding: str = "scale",
+        embedding_dim: int = 8,
+    ) -> None:
         super().__init__()
+        if coding not in GRID_CODINGS:
+            raise ValueError(f"coding must be one of {GRID_CODINGS}, got {coding!r}")
+        low, high = torch.as_tensor(low).long(), torch.as_tensor(high).long()
+        if low.shape != high.shape or low.ndim != 1 or bool((high < low).any()):
+            raise ValueError(f"bad code bounds: low {low.tolist()}, high {high.tolist()}")
+        self.coding = coding
+        channels = len(low)
+        self.register_buffer("low", low, persistent=False)
+        self.register_buffer("high", high, persistent=False)
+        if coding == "embed":
+            sizes = (high - low + 1).tolist()
+            # one table for all channels, each channel's codes at its own offset
+            offsets = torch.tensor([0, *sizes[:-1]]).cumsum(0)
+            self.register_buffer("offsets", offsets - low, persistent=False)
+            self.embedding = nn.Embedding(sum(sizes), embedding_dim)
+            conv_in = channels * embedding_dim
+        else:
+            self.register_buffer("span", (high - low).clamp_min(1).float(), persistent=False)
+            conv_in = channels
         if min(width, height) >= 7:
             self.conv = nn.Sequential(
-                nn.Conv2d(channels, 16, 2),
+                nn.Conv2d(conv_in, 16, 2),
                 nn.ReLU(),
                 nn.MaxPool2d(2),
                 nn.Conv2d(16, 32, 2),
@@ -64,7 +141,7 @@ class GridEncoder(nn.Module):
             )
         else:
             self.conv = nn.Sequential(
-                nn.Conv2d(channels, 16, 2, padding=1),
+                nn.Conv2d(conv_in, 16, 2, padding=1),
                 nn.ReLU(),
                 nn.Conv2d(16, 32, 2),
                 nn.ReLU(),
@@ -72,12 +149,19 @@ class GridEncoder(nn.Module):
                 nn.ReLU(),
             )
         with torch.no_grad():
-            self.out_features = self.conv(torch.zeros(1, channels, width, height)).numel()
+            self.out_features = self.conv(torch.zeros(1, conv_in, width, height)).numel()
+
+    def condition(self, grid: torch.Tensor) -> torch.Tensor:
+        """``[N, W, H, C]`` codes -> ``[N, C', W, H]`` floats of a chosen scale."""
+        if self.coding == "embed":
+            x = self.embedding(grid.long() + self.offsets)  # [N, W, H, C, E]
+            return x.flatten(-2).permute(0, 3, 1, 2)
+        return ((grid.float() - self.low) / self.span).permute(0, 3, 1, 2)
 
     def forward(self, grid: torch.Tensor) -> torch.Tensor:
         """Encode ``[*B, W, H, C]`` integer grids to ``[*B, out_features]``."""
         x, batch = _flatten_batch(grid, 3)
-        x = self.conv(x.permute(0, 3, 1, 2).float())
+        x = self.conv(self.condition(x))
         return x.reshape(*batch, -1)
 
 
@@ -110,24 +194,73 @@ class ImageEncoder(nn.Module):
         return x.reshape(*batch, -1)
 
 
-class _Flatten(nn.Module):
-    def __init__(self, shape: torch.Size) -> None:
+class VectorEncoder(nn.Module):
+    """A vector input brought to a chosen scale from its spec, then flattened.
+
+    Entries with finite bounds ``[low, high]`` map linearly to [-1, 1]; entries without (a
+    cart's velocity) go through ``symlog(x) = sign(x) log(1 + |x|)``, which keeps small values
+    and compresses large ones without any statistics to carry into deployment. One-hot and
+    binary specs pass as they are (already 0/1).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded, Unbounded
+        >>> VectorEncoder(Bounded(-2.0, 2.0, (2,)))(torch.tensor([[-2.0, 1.0]]))
+        tensor([[-1.0000,  0.5000]])
+        >>> VectorEncoder(Unbounded((1,)))(torch.tensor([[-(torch.e - 1)]]))
+        tensor([[-1.]])
+    """
+
+    def __init__(self, spec: TensorSpec) -> None:
         super().__init__()
+        shape = spec.shape
         self.event_dims = len(shape)
         self.out_features = math.prod(shape)
+        space = getattr(spec, "space", None)
+        low, high = getattr(space, "low", None), getattr(space, "high", None)
+        self.scaled = low is not None and high is not None
+        if self.scaled:
+            low = torch.as_tensor(low, dtype=torch.float64).expand(shape).reshape(-1)
+            high = torch.as_tensor(high, dtype=torch.float64).expand(shape).reshape(-1)
+            # TorchRL's Unbounded spec holds +-float32 max, gymnasium's Box(-inf, inf) infinities
+            finite = (low.abs() < UNBOUNDED) & (high.abs() < UNBOUNDED)
+            span = torch.where(finite, high - low, torch.ones_like(low)).clamp_min(1e-8)
+            center = torch.where(finite, (high + low) / 2, torch.zeros_like(low))
+            self.register_buffer("finite", finite, persistent=False)
+            self.register_buffer("center", center.float(), persistent=False)
+            self.register_buffer("half_span", (span / 2).float(), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x.reshape(*x.shape[: x.ndim - self.event_dims], -1).float()
+        """``[*B, *shape]`` -> ``[*B, out_features]`` floats."""
+        x = x.reshape(*x.shape[: x.ndim - self.event_dims], -1).float()
+        if not self.scaled:
+            return x
+        scaled = (x - self.center) / self.half_span
+        return torch.where(self.finite, scaled, torch.sign(x) * torch.log1p(x.abs()))
 
 
-def _branch(key: str, spec: TensorSpec) -> nn.Module:
+#: How the concatenated branch features are projected to the embedding (decision 14).
+EMBEDDING_NORMS = ("layer", "none")
+
+
+def _is_code_grid(spec: TensorSpec) -> bool:
     shape = spec.shape
+    return (
+        len(shape) == 3
+        and shape[-1] in (1, 3, 4)
+        and max(shape[0], shape[1]) <= MAX_GRID_SIDE
+        and not spec.dtype.is_floating_point
+    )
+
+
+def _branch(key: str, spec: TensorSpec, grid_coding: str) -> nn.Module:
+    shape = spec.shape
+    if _is_code_grid(spec):
+        return GridEncoder(shape[0], shape[1], *code_bounds(spec), coding=grid_coding)
     if len(shape) == 3 and shape[-1] in (1, 3, 4):
-        if max(shape[0], shape[1]) <= MAX_GRID_SIDE:
-            return GridEncoder(shape[0], shape[1], shape[2])
         return ImageEncoder(shape[0], shape[1], shape[2])
     if len(shape) <= 1:
-        return _Flatten(shape)
+        return VectorEncoder(spec)
     raise ValueError(
         f"no encoder for {key!r} of shape {tuple(shape)}: expected a vector or an image "
         "[H, W, C] with C in (1, 3, 4)"
@@ -135,34 +268,55 @@ def _branch(key: str, spec: TensorSpec) -> nn.Module:
 
 
 class ObservationEncoder(nn.Module):
-    """Encode several inputs, concatenate, and project: ``ReLU(Linear(cat(branch_k(x_k))))``.
+    """Encode several inputs, concatenate, and project to a bounded-scale embedding.
 
-    Each input gets a branch from its (unbatched) spec: a :class:`GridEncoder` for small
-    integer grids (MiniGrid views and full grids), an :class:`ImageEncoder` for RGB frames, a
-    flatten for vectors (a one-hot direction, a POPGym observation, a state vector).
+    ``ReLU(LayerNorm(Linear(cat(branch_k(x_k)))))``. Each input gets a branch from its
+    (unbatched) spec, which also fixes its conditioning: a :class:`GridEncoder` for small
+    integer grids (MiniGrid views and full grids; codes scaled or embedded per channel), an
+    :class:`ImageEncoder` for RGB frames (divided by 255), a :class:`VectorEncoder` for
+    vectors (a one-hot heading, a POPGym observation, a state vector; scaled from their
+    bounds). The layer norm keeps the embedding's scale fixed whatever the inputs, so a tanh
+    head behind it (the oracle critic concatenates it with the LSTM's features in [-1, 1])
+    starts unsaturated (docs/algorithm.md, decision 14); ``embedding_norm="none"`` drops it.
 
     Args:
         specs: ``{key: spec}`` in the order the inputs are passed to ``forward``; shapes
             without batch dims.
         out_features: size of the embedding.
+        grid_coding: ``"scale"`` or ``"embed"`` for integer grids (:class:`GridEncoder`).
+        embedding_norm: ``"layer"`` (default) or ``"none"``.
 
     Examples:
         >>> import torch
         >>> from torchrl.data import Bounded, OneHot
-        >>> enc = ObservationEncoder({"observation": Bounded(0, 255, (3, 3, 3), dtype=torch.uint8),
+        >>> enc = ObservationEncoder({"observation": Bounded(0, 10, (3, 3, 3), dtype=torch.uint8),
         ...                           "direction": OneHot(4)})
         >>> enc(torch.zeros(2, 3, 3, 3), torch.zeros(2, 4)).shape
         torch.Size([2, 64])
     """
 
-    def __init__(self, specs: Mapping[str, TensorSpec], out_features: int = 64) -> None:
+    def __init__(
+        self,
+        specs: Mapping[str, TensorSpec],
+        out_features: int = 64,
+        *,
+        grid_coding: str = "scale",
+        embedding_norm: str = "layer",
+    ) -> None:
         super().__init__()
         if not specs:
             raise ValueError("ObservationEncoder needs at least one input spec")
+        if grid_coding not in GRID_CODINGS:
+            raise ValueError(f"grid_coding must be one of {GRID_CODINGS}, got {grid_coding!r}")
+        if embedding_norm not in EMBEDDING_NORMS:
+            raise ValueError(
+                f"embedding_norm must be one of {EMBEDDING_NORMS}, got {embedding_norm!r}"
+            )
         self.keys = list(specs)
-        self.branches = nn.ModuleList(_branch(k, s) for k, s in specs.items())
+        self.branches = nn.ModuleList(_branch(k, s, grid_coding) for k, s in specs.items())
         width = sum(b.out_features for b in self.branches)
-        self.projection = nn.Sequential(nn.Linear(width, out_features), nn.ReLU())
+        norm = nn.LayerNorm(out_features) if embedding_norm == "layer" else nn.Identity()
+        self.projection = nn.Sequential(nn.Linear(width, out_features), norm, nn.ReLU())
         self.out_features = out_features
         orthogonal_init(self)
 

@@ -10,7 +10,8 @@ step; :func:`recurrent_primers` gives the env the matching ``TensorDictPrimer``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
@@ -101,9 +102,13 @@ class _LSTMOnItsKeys(LSTMModule):
         return tensordict.update(out.select(*self.out_keys))
 
 
-def _history(name: str, specs: dict, embedding: int, hidden: int) -> list[TensorDictModuleBase]:
-    encoder = TensorDictModule(
-        ObservationEncoder(specs, embedding), in_keys=list(specs), out_keys=[f"{name}_embedding"]
+def _history(
+    name: str, specs: dict, embedding: int, hidden: int, encoder: Mapping[str, Any] | None = None
+) -> list[TensorDictModuleBase]:
+    embed = TensorDictModule(
+        ObservationEncoder(specs, embedding, **(encoder or {})),
+        in_keys=list(specs),
+        out_keys=[f"{name}_embedding"],
     )
     lstm = _LSTMOnItsKeys(
         input_size=embedding,
@@ -112,7 +117,7 @@ def _history(name: str, specs: dict, embedding: int, hidden: int) -> list[Tensor
         out_keys=[f"{name}_features", ("next", f"{name}_h"), ("next", f"{name}_c")],
     )
     orthogonal_init(lstm.lstm)
-    return [encoder, lstm]
+    return [embed, lstm]
 
 
 def make_actor(
@@ -123,6 +128,7 @@ def make_actor(
     embedding: int = 64,
     hidden: int = 64,
     name: str = "actor",
+    encoder: Mapping[str, Any] | None = None,
 ) -> ProbabilisticActor:
     """The actor ``pi(a | h)``: encoder -> LSTM -> policy head -> categorical distribution.
 
@@ -133,6 +139,8 @@ def make_actor(
         embedding: encoder output size.
         hidden: LSTM size.
         name: prefix of the actor's keys (``<name>_h``, ``<name>_features``).
+        encoder: options of its :class:`~torchrl_dcrl.modules.ObservationEncoder`
+            (``grid_coding``, ``embedding_norm``); the same for every network here.
 
     Returns:
         A ``ProbabilisticActor`` writing ``action``, ``action_log_prob`` and ``logits``.
@@ -150,7 +158,9 @@ def make_actor(
     head = TensorDictModule(
         value_head(hidden, 64, n_actions, gain=0.01), [f"{name}_features"], ["logits"]
     )
-    return categorical_actor([*_history(name, specs, embedding, hidden), head], action_spec)
+    return categorical_actor(
+        [*_history(name, specs, embedding, hidden, encoder), head], action_spec
+    )
 
 
 def categorical_actor(modules: Sequence[TensorDictModuleBase], action_spec: TensorSpec):
@@ -191,6 +201,7 @@ def make_history_critic(
     embedding: int = 64,
     hidden: int = 64,
     name: str = "standard",
+    encoder: Mapping[str, Any] | None = None,
 ) -> TensorDictSequential:
     """The standard critic ``V(h)``: its own encoder -> LSTM -> value head.
 
@@ -203,7 +214,7 @@ def make_history_critic(
     """
     specs = _specs(observation_spec, observation_keys)
     head = TensorDictModule(value_head(hidden), [f"{name}_features"], [value_key])
-    return TensorDictSequential(*_history(name, specs, embedding, hidden), head)
+    return TensorDictSequential(*_history(name, specs, embedding, hidden, encoder), head)
 
 
 def make_oracle_critic(
@@ -214,6 +225,7 @@ def make_oracle_critic(
     embedding: int = 64,
     hidden: int = 64,
     name: str = "oracle",
+    encoder: Mapping[str, Any] | None = None,
 ) -> TensorDictSequential:
     """The oracle critic ``V(h, s)``: history features and state features, then a value head.
 
@@ -230,7 +242,7 @@ def make_oracle_critic(
     """
     specs = _specs(observation_spec, observation_keys)
     state = TensorDictModule(
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
+        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
         [STATE_KEY],
         [f"{name}_state_embedding"],
     )
@@ -239,7 +251,7 @@ def make_oracle_critic(
         [f"{name}_features", f"{name}_state_embedding"],
         [value_key],
     )
-    return TensorDictSequential(*_history(name, specs, embedding, hidden), state, head)
+    return TensorDictSequential(*_history(name, specs, embedding, hidden, encoder), state, head)
 
 
 def make_state_critic(
@@ -248,6 +260,7 @@ def make_state_critic(
     value_key: str = "oracle_value",
     embedding: int = 64,
     name: str = "state_critic",
+    encoder: Mapping[str, Any] | None = None,
 ) -> TensorDictSequential:
     """The state critic ``V(s)`` of asymmetric actor-critic: state encoder -> value head.
 
@@ -261,13 +274,13 @@ def make_state_critic(
         >>> make_state_critic(spec).in_keys
         ['state']
     """
-    encoder = TensorDictModule(
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
+    embed = TensorDictModule(
+        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
         [STATE_KEY],
         [f"{name}_embedding"],
     )
     head = TensorDictModule(value_head(embedding), [f"{name}_embedding"], [value_key])
-    return TensorDictSequential(encoder, head)
+    return TensorDictSequential(embed, head)
 
 
 def critic_memory(critic: TensorDictModuleBase) -> TensorDictSequential | None:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -113,6 +114,7 @@ def make_oracle_guiding_actor(
     embedding: int = 64,
     hidden: int = 64,
     name: str = "actor",
+    encoder: Mapping[str, Any] | None = None,
 ) -> ProbabilisticActor:
     """The Oracle Guiding actor: the recurrent actor plus masked state features.
 
@@ -131,11 +133,13 @@ def make_oracle_guiding_actor(
     n_actions = _categorical(action_spec)[0]
     guidance = OracleGuidance(
         f"{name}_features",
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding),
+        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
         value_head(hidden + embedding, 64, n_actions, gain=0.01),
         embedding,
     )
-    return categorical_actor([*_history(name, specs, embedding, hidden), guidance], action_spec)
+    return categorical_actor(
+        [*_history(name, specs, embedding, hidden, encoder), guidance], action_spec
+    )
 
 
 def set_keep_probability(actor: nn.Module, probability: float) -> None:

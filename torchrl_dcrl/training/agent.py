@@ -65,19 +65,25 @@ class Agent:
         return any(isinstance(m, OracleGuidance) for m in self.actor.modules())
 
 
-def _critic(kind: str | None, slot: str, spec, keys, hidden: int):
+def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict):
     value_key = f"{slot}_value"
     if kind is None:
         return None
+    sizes = {"embedding": hidden, "encoder": encoder}
     if kind == "h":
         return make_history_critic(
-            spec, keys, value_key=value_key, embedding=hidden, hidden=hidden, name=slot
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, **sizes
         )
     if kind == "hs":
         return make_oracle_critic(
-            spec, keys, value_key=value_key, embedding=hidden, hidden=hidden, name=slot
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, **sizes
         )
-    return make_state_critic(spec, value_key=value_key, embedding=hidden, name=f"{slot}_state")
+    return make_state_critic(spec, value_key=value_key, name=f"{slot}_state", **sizes)
+
+
+def encoder_options(config: TrainConfig) -> dict:
+    """The :class:`~torchrl_dcrl.modules.ObservationEncoder` options of ``config``."""
+    return {"grid_coding": config.grid_coding, "embedding_norm": config.embedding_norm}
 
 
 def beta_schedule(config: TrainConfig) -> BetaSchedule:
@@ -123,10 +129,11 @@ def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
         keys = chosen
     spec, hidden = env.observation_spec, config.hidden_size
     make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
-    actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden)
+    encoder = encoder_options(config)
+    actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden, encoder=encoder)
     oracle_kind, standard_kind = CRITICS[config.algo]
-    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden)
-    standard = _critic(standard_kind, "standard", spec, keys, hidden)
+    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden, encoder)
+    standard = _critic(standard_kind, "standard", spec, keys, hidden, encoder)
     loss = DualCriticLoss(
         actor,
         oracle,

@@ -66,6 +66,12 @@ class TrainConfig:
     optimizer_eps: float = _help("optimizer epsilon", default=1e-8)
     rmsprop_alpha: float = _help("RMSprop smoothing", default=0.99)
     max_grad_norm: float = _help("gradient-norm clip", default=0.5)
+    grad_clip: Literal["per_network", "global"] = _help(
+        "per_network: the actor and each critic clip their own gradient to --max-grad-norm, so "
+        "one network's gradient never shrinks another's step; global: one clip over all "
+        "parameters together (this library before 0.2)",
+        default="per_network",
+    )
     entropy_coeff: float = _help("entropy bonus weight", default=0.01)
     critic_coeff: float = _help("weight of each critic's loss", default=0.5)
     epochs: int = _help("PPO epochs per batch", default=4)
@@ -78,6 +84,17 @@ class TrainConfig:
     clip_epsilon: float = _help("PPO ratio clip", default=0.2)
     normalize_advantage: bool = _help("standardize the advantage per minibatch", default=False)
     hidden_size: int = _help("LSTM and embedding width", default=64)
+    grid_coding: Literal["scale", "embed"] = _help(
+        "how integer-coded grids (MiniGrid views and full grids) enter the conv: scale: each "
+        "channel's codes to [0, 1] from the spec's bounds; embed: a learned table per channel "
+        "(BabyAI's models)",
+        default="scale",
+    )
+    embedding_norm: Literal["layer", "none"] = _help(
+        "layer: a LayerNorm in every encoder's projection, so embeddings have a fixed scale "
+        "in front of the tanh heads; none: Linear + ReLU",
+        default="layer",
+    )
     observation_keys: str = _help(
         "comma-separated observations the networks read (default: all the env gives; "
         "'observation' alone on MiniGrid drops the heading, as the authors' code reads the "

@@ -39,7 +39,14 @@ from torchrl_dcrl.training.config import (
     parse_args,
 )
 from torchrl_dcrl.training.evaluation import evaluate
-from torchrl_dcrl.training.plotting import plot_learning_curve
+from torchrl_dcrl.training.health import (
+    HeadSaturation,
+    MonteCarloReturns,
+    SaturationAlarm,
+    clip_grad_norms,
+    network_parameters,
+)
+from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 
 __all__ = ["main", "train", "update"]
 
@@ -57,6 +64,8 @@ IDENTITY = (
     "num_envs",
     "steps_per_env",
     "hidden_size",
+    "grid_coding",
+    "embedding_norm",
     "observation_keys",
     "seed",
     "gamma",
@@ -178,6 +187,10 @@ def update(
     ``sequence_length`` steps, each starting from the recurrent states recorded while acting,
     and takes ``epochs`` passes over shuffled minibatches of slices.
 
+    Each network's gradient is clipped on its own (``config.grad_clip``); the metrics hold
+    each one's norm before clipping (``grad_norm_<network>``) and the share of saturated units
+    in each network's tanh head (``saturation_<network>``, docs/training.md).
+
     Returns:
         The mean of every loss term and diagnostic over the optimizer steps.
     """
@@ -197,21 +210,35 @@ def update(
             [slices[idx] for idx in torch.randperm(len(slices)).split(per_minibatch)]
             for _ in range(config.epochs)
         ]
+    groups = network_parameters(loss)
+    saturation = HeadSaturation(
+        {
+            "actor": loss.actor_network,
+            **{critic: loss.critic_network(critic) for critic in loss.critics},
+        }
+    )
     sums: dict[str, float] = {}
     count = 0
-    for epoch in minibatches:
-        for minibatch in epoch:
-            out = loss(minibatch)
-            total = sum(v for k, v in out.items() if k.startswith("loss_"))
-            optimizer.zero_grad(set_to_none=True)
-            total.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(loss.parameters(), config.max_grad_norm)
-            optimizer.step()
-            out["grad_norm"] = grad_norm
-            for key, value in out.items():
-                sums[key] = sums.get(key, 0.0) + value.item()
-            count += 1
-    return {key: value / count for key, value in sums.items()}
+    with saturation:
+        for epoch in minibatches:
+            for minibatch in epoch:
+                out = loss(minibatch)
+                total = sum(v for k, v in out.items() if k.startswith("loss_"))
+                optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                norms = clip_grad_norms(
+                    groups, config.max_grad_norm, per_network=config.grad_clip == "per_network"
+                )
+                optimizer.step()
+                metrics = {key: value.item() for key, value in out.items()}
+                metrics["grad_norm"] = norms.pop("total")
+                metrics.update({f"grad_norm_{name}": norm for name, norm in norms.items()})
+                for key, value in metrics.items():
+                    sums[key] = sums.get(key, 0.0) + value
+                count += 1
+    means = {key: value / count for key, value in sums.items()}
+    means.update({f"saturation_{k}": v for k, v in saturation.fractions().items()})
+    return means
 
 
 def _resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
@@ -293,6 +320,9 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
     recent = deque(state.get("recent_returns", []), maxlen=100)
     recent_lengths = deque(state.get("recent_lengths", []), maxlen=100)
     schedule = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
+    returns_seen = MonteCarloReturns(config.gamma)
+    alarm = SaturationAlarm()
+    health: dict[str, list[float]] = {}
     # whole batches: the budget is rounded up to a multiple of the frames per batch
     remaining = -(-(config.total_frames - frames) // config.frames_per_batch)
     remaining *= config.frames_per_batch
@@ -326,6 +356,7 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
             set_keep_probability(agent.actor, schedule(frames))
         collector = _collector(config, agent, remaining, segment_seed)
         agent.memory.reset()  # the reseeded envs start new episodes
+        returns_seen.reset()
         progress = _progress(config, frames)
         start = time.perf_counter()
         try:
@@ -342,6 +373,21 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
                     estimator.set_frames(frames)  # what a beta schedule reads
                 metrics = update(agent, optimizer, batch, config)
                 updates += 1
+                returns_seen.add(batch, agent.loss.critics)  # values written by the update
+                for critic in agent.loss.critics:
+                    ev = returns_seen.explained_variance(critic)
+                    if ev is not None:
+                        metrics[f"mc_explained_variance_{critic}"] = ev
+                for key, value in metrics.items():
+                    if key.startswith(HEALTH_METRICS):
+                        health.setdefault(key, []).append(value)
+                saturation = {
+                    k.removeprefix("saturation_"): v
+                    for k, v in metrics.items()
+                    if k.startswith("saturation_")
+                }
+                for line in alarm.update(saturation, updates):
+                    _warn(f"warning: {line}", progress)
                 if agent.guided:
                     metrics["keep_probability"] = schedule(frames)
                     set_keep_probability(agent.actor, metrics["keep_probability"])
@@ -391,6 +437,7 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         "train_length": float(np.mean(recent_lengths)) if recent_lengths else float("nan"),
         **results,
         "eval_s": time.perf_counter() - eval_start,
+        "health": _health_summary(health, alarm),
         "config": config.to_dict(),
     }
     (log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -400,7 +447,33 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         f"{config.algo} on {config.env}",
     )
     summary["learning_curve"] = str(curve) if curve else None
+    diagnostics = plot_health(
+        log_dir / METRICS / "scalars", log_dir / "health.png", f"{config.algo} on {config.env}"
+    )
+    summary["health_plot"] = str(diagnostics) if diagnostics else None
     return summary
+
+
+#: Metrics summarized under ``"health"`` in summary.json (docs/training.md, "Training health").
+HEALTH_METRICS = ("grad_norm", "saturation_", "mc_explained_variance_", "entropy")
+
+
+def _health_summary(health: dict[str, list[float]], alarm: SaturationAlarm) -> dict[str, Any]:
+    """Per health metric of this training segment: its mean, and its mean over the last 10 %."""
+    out: dict[str, Any] = {}
+    for key, values in sorted(health.items()):
+        tail = values[-max(1, len(values) // 10) :]
+        out[key] = {"mean": float(np.mean(values)), "final": float(np.mean(tail))}
+    out["longest_saturated_streak"] = dict(alarm.longest)
+    out["warnings"] = list(alarm.warnings)
+    return out
+
+
+def _warn(message: str, progress) -> None:
+    if progress is not None:
+        progress.write(message, file=sys.stderr)
+    else:
+        print(message, file=sys.stderr)
 
 
 def _progress(config: TrainConfig, frames: int):

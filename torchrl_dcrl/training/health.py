@@ -1,0 +1,254 @@
+"""Training health: per-network gradient clipping, head saturation, critics against MC returns.
+
+Three things a reward curve hides (docs/training.md, "Training health"):
+
+- one network's gradient shrinking another's step under a single global clip: the actor and
+  each critic are clipped on their own (:func:`clip_grad_norms`);
+- tanh heads whose units sit in their flat tails and so pass almost no gradient
+  (:class:`HeadSaturation`);
+- a critic that agrees with its own bootstrapped targets but not with what happened: its
+  explained variance against the Monte-Carlo return of finished episodes
+  (:class:`MonteCarloReturns`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+__all__ = [
+    "SATURATION_THRESHOLD",
+    "HeadSaturation",
+    "MonteCarloReturns",
+    "SaturationAlarm",
+    "clip_grad_norms",
+    "network_parameters",
+    "tanh_heads",
+]
+
+#: A tanh unit counts as saturated where ``|pre-activation| > 2`` (its slope is below 0.071).
+SATURATION_THRESHOLD = 2.0
+
+
+def network_parameters(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
+    """``{"actor": [...], "oracle": [...], "standard": [...]}``: the networks of a DualCriticLoss.
+
+    Only the networks the loss holds; each parameter appears once.
+    """
+    groups = {"actor": loss.actor_network}
+    for critic in getattr(loss, "critics", ()):
+        groups[critic] = loss.critic_network(critic)
+    return {name: [p for p in net.parameters() if p.requires_grad] for name, net in groups.items()}
+
+
+def clip_grad_norms(
+    groups: Mapping[str, list[nn.Parameter]], max_norm: float, per_network: bool = True
+) -> dict[str, float]:
+    """Clip gradients and return each network's gradient norm before clipping.
+
+    With ``per_network`` each group is clipped to ``max_norm`` on its own, so a large critic
+    gradient never scales down the actor's step; otherwise one clip over all groups together
+    (what ``torch.nn.utils.clip_grad_norm_(loss.parameters(), ...)`` does).
+
+    Returns:
+        ``{name: norm}`` per group and ``"total"``, the norm over all of them (all before
+        clipping).
+    """
+    limit = max_norm if per_network else math.inf  # math.inf: measure without clipping
+    norms = {
+        name: float(torch.nn.utils.clip_grad_norm_(params, limit)) if params else 0.0
+        for name, params in groups.items()
+    }
+    total = math.sqrt(sum(n * n for n in norms.values()))
+    if not per_network:
+        every = [p for params in groups.values() for p in params]
+        torch.nn.utils.clip_grads_with_norm_(every, max_norm, torch.tensor(total))
+    return {**norms, "total": total}
+
+
+def tanh_heads(network: nn.Module) -> list[nn.Linear]:
+    """The linear layers that feed a ``Tanh`` inside ``network`` (the heads' hidden layers)."""
+    found = []
+    for module in network.modules():
+        if isinstance(module, nn.Sequential):
+            layers = list(module)
+            for before, after in zip(layers, layers[1:], strict=False):
+                if isinstance(before, nn.Linear) and isinstance(after, nn.Tanh):
+                    found.append(before)
+    return found
+
+
+class HeadSaturation:
+    """Share of saturated tanh units in named networks' heads, measured by forward hooks.
+
+    While the context is open, every forward pass through a head adds its count of units with
+    ``|pre-activation| > threshold``; :meth:`fractions` gives the share per network since the
+    last :meth:`fractions` call.
+
+    Args:
+        networks: ``{name: network}``; each network's tanh heads are found by
+            :func:`tanh_heads` (a network without one is left out).
+        threshold: the saturation threshold on the pre-activation.
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> head = nn.Sequential(nn.Linear(1, 2), nn.Tanh())
+        >>> with torch.no_grad():
+        ...     _ = head[0].weight.copy_(torch.tensor([[1.0], [10.0]]))
+        ...     _ = head[0].bias.zero_()
+        >>> meter = HeadSaturation({"critic": head})
+        >>> with meter:
+        ...     _ = head(torch.ones(4, 1))
+        >>> meter.fractions()
+        {'critic': 0.5}
+    """
+
+    def __init__(
+        self, networks: Mapping[str, nn.Module], threshold: float = SATURATION_THRESHOLD
+    ) -> None:
+        self.heads = {name: tanh_heads(net) for name, net in networks.items() if net is not None}
+        self.heads = {name: heads for name, heads in self.heads.items() if heads}
+        self.threshold = threshold
+        self._counts = {name: [0, 0] for name in self.heads}
+        self._handles: list = []
+
+    def _hook(self, name: str):
+        def record(module, inputs, output):
+            with torch.no_grad():
+                counts = self._counts[name]
+                counts[0] += int((output.abs() > self.threshold).sum())
+                counts[1] += output.numel()
+
+        return record
+
+    def __enter__(self) -> HeadSaturation:
+        for name, heads in self.heads.items():
+            self._handles += [head.register_forward_hook(self._hook(name)) for head in heads]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for handle in self._handles:
+            handle.remove()
+        self._handles.clear()
+
+    def fractions(self) -> dict[str, float]:
+        """Saturated share per network since the last call (networks not run are left out)."""
+        out = {name: hits / total for name, (hits, total) in self._counts.items() if total}
+        self._counts = {name: [0, 0] for name in self.heads}
+        return out
+
+
+class SaturationAlarm:
+    """Says once per network when its head stays saturated for ``patience`` updates in a row.
+
+    Examples:
+        >>> alarm = SaturationAlarm(share=0.5, patience=2)
+        >>> alarm.update({"oracle": 0.9}, updates=1)
+        []
+        >>> alarm.update({"oracle": 0.9}, updates=2)
+        ["the oracle network's tanh head has had > 50% saturated units for 2 updates (update 2)"]
+        >>> alarm.update({"oracle": 0.9}, updates=3)
+        []
+    """
+
+    def __init__(self, share: float = 0.5, patience: int = 10) -> None:
+        self.share, self.patience = share, patience
+        self.streak: dict[str, int] = {}
+        self.longest: dict[str, int] = {}
+        self.warnings: list[str] = []
+
+    def update(self, fractions: Mapping[str, float], updates: int) -> list[str]:
+        """Feed one update's saturation shares; return the warnings raised by it."""
+        new = []
+        for name, share in fractions.items():
+            streak = self.streak.get(name, 0) + 1 if share > self.share else 0
+            self.streak[name] = streak
+            self.longest[name] = max(self.longest.get(name, 0), streak)
+            if streak == self.patience:
+                new.append(
+                    f"the {name} network's tanh head has had > {self.share:.0%} saturated units "
+                    f"for {self.patience} updates (update {updates})"
+                )
+        self.warnings += new
+        return new
+
+
+class MonteCarloReturns:
+    """Each critic's values paired with the discounted return its episode actually produced.
+
+    Fed every batch in order (``[envs, T]``, the same envs in the same rows), it keeps each
+    env's running episode, and when an episode ends (terminated or truncated: the return is
+    what the episode produced, nothing is bootstrapped) pairs every step's value
+    ``V(x_t)`` with ``G_t = sum_k gamma^k r_{t+k}``. :meth:`explained_variance` is
+    ``1 - Var[G - V] / Var[G]`` over the last ``window`` pairs: a critic that merely agrees with
+    its own bootstrapped targets cannot score well on it. A value comes from the parameters of
+    the update whose batch held that step.
+
+    Args:
+        gamma: the discount the critics are trained with.
+        window: pairs kept per critic.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> mc = MonteCarloReturns(gamma=0.5)
+        >>> batch = TensorDict({
+        ...     "standard_value": torch.tensor([[[1.0], [2.0]]]),
+        ...     ("next", "reward"): torch.tensor([[[0.0], [1.0]]]),
+        ...     ("next", "done"): torch.tensor([[[False], [True]]]),
+        ... }, batch_size=[1, 2])
+        >>> mc.add(batch, ["standard"])
+        >>> list(mc.pairs["standard"])
+        [(1.0, 0.5), (2.0, 1.0)]
+    """
+
+    def __init__(self, gamma: float, window: int = 4096) -> None:
+        self.gamma, self.window = gamma, window
+        self.pairs: dict[str, deque] = {}
+        self._open: dict[int, list[tuple[np.ndarray, float]]] = {}
+
+    def reset(self) -> None:
+        """Forget the running episodes (the envs were reset); the pairs stay."""
+        self._open.clear()
+
+    def add(self, batch, critics: Iterable[str]) -> None:
+        """Add a ``[envs, T]`` batch holding ``<critic>_value`` and the next reward and done."""
+        critics = list(critics)
+        values = np.stack(
+            [batch[f"{c}_value"].reshape(batch.shape).detach().cpu().numpy() for c in critics], -1
+        )  # [envs, T, critics]
+        rewards = batch["next", "reward"].reshape(batch.shape).detach().cpu().numpy()
+        dones = batch["next", "done"].reshape(batch.shape).cpu().numpy()
+        for critic in critics:
+            self.pairs.setdefault(critic, deque(maxlen=self.window))
+        for env in range(batch.shape[0]):
+            episode = self._open.setdefault(env, [])
+            for t in range(batch.shape[1]):
+                episode.append((values[env, t], float(rewards[env, t])))
+                if dones[env, t]:
+                    self._close(episode, critics)
+                    episode.clear()
+
+    def _close(self, episode: list[tuple[np.ndarray, float]], critics: list[str]) -> None:
+        ret, out = 0.0, []
+        for value, reward in reversed(episode):
+            ret = reward + self.gamma * ret
+            out.append((value, ret))
+        for value, ret in reversed(out):
+            for i, critic in enumerate(critics):
+                self.pairs[critic].append((float(value[i]), ret))
+
+    def explained_variance(self, critic: str, min_pairs: int = 100) -> float | None:
+        """``1 - Var[G - V] / Var[G]`` over the kept pairs, None with fewer than ``min_pairs``."""
+        pairs = self.pairs.get(critic)
+        if pairs is None or len(pairs) < min_pairs:
+            return None
+        values, returns = np.asarray(pairs).T
+        spread = returns.var()
+        return float(1 - (returns - values).var() / spread) if spread > 0 else None
