@@ -20,34 +20,42 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).parents[1]
 ENV = "MiniGrid-DoorKey-5x5-v0"
 
 
-def ours(recipe: str, algo: str, frames: int, seed: int) -> dict:
+def ours(recipe: str, algo: str, frames: int, seed: int, *flags: str) -> dict:
     with tempfile.TemporaryDirectory() as log_dir:
         extra = ["--sequence-length", "4"] if recipe == "ppo_dcrl" else []
         cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--algo", algo, "--env", ENV,
                "--agent-view-size", "7", "--num-envs", "16", "--total-frames", str(frames),
                "--eval-episodes", "0", "--no-progress", "--seed", str(seed), "--log-dir", log_dir,
-               *extra]  # fmt: skip
+               *extra, *flags]  # fmt: skip
+        start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, text=True)
+        wall = time.perf_counter() - start
         summary = json.loads((Path(log_dir) / "summary.json").read_text())
-    return {"fps": summary["fps"], "return": summary["train_return"]}
+    return {"fps": summary["fps"], "return": summary["train_return"], "wall": wall}
 
 
 def peer(script: str, frames: int, seed: int, *args: str) -> dict:
     cmd = [sys.executable, str(ROOT / "benchmarks" / "peers" / script), "--env", ENV,
            "--frames", str(frames), "--seed", str(seed), *args]  # fmt: skip
+    start = time.perf_counter()
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    return {**json.loads(out.strip().splitlines()[-1]), "wall": time.perf_counter() - start}
 
 
+#: the learner on one thread, the collector process on the other core
+ASYNC = ("--collector", "async", "--threads", "1")
 CONTENDERS = {
     "ours PPO recurrent": lambda f, s: ours("ppo_dcrl", "recurrent", f, s),
     "ours PPO dcrl": lambda f, s: ours("ppo_dcrl", "dcrl", f, s),
+    "ours PPO recurrent async": lambda f, s: ours("ppo_dcrl", "recurrent", f, s, *ASYNC),
+    "ours PPO dcrl async": lambda f, s: ours("ppo_dcrl", "dcrl", f, s, *ASYNC),
     "torch-ac PPO": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "ppo"),
     "sb3-contrib RecurrentPPO": lambda f, s: peer("sb3_peer.py", f, s),
     "ours A2C recurrent": lambda f, s: ours("a2c_dcrl", "recurrent", f, s),
@@ -58,13 +66,16 @@ NEEDS = {"torch-ac": "torch_ac", "sb3-contrib": "sb3_contrib"}
 
 #: (numerator, denominator, what the ratio says, target)
 RATIOS = [
-    ("ours PPO dcrl", "torch-ac PPO", "DCRL PPO / torch-ac PPO (fps)", ">= 1"),
-    ("ours PPO recurrent", "torch-ac PPO", "recurrent PPO / torch-ac PPO (fps)", ">= 1.5"),
-    ("ours PPO dcrl", "sb3-contrib RecurrentPPO", "DCRL PPO / sb3-contrib (fps)", ">= 3"),
-    ("ours PPO recurrent", "sb3-contrib RecurrentPPO", "recurrent PPO / sb3-contrib (fps)", ">= 3"),
-    ("ours PPO recurrent", "ours PPO dcrl", "DCRL / recurrent, PPO (wall time)", "<= 1.25"),
-    ("ours A2C recurrent", "ours A2C dcrl", "DCRL / recurrent, A2C (wall time)", "<= 1.25"),
-    ("ours A2C dcrl", "torch-ac A2C", "DCRL A2C / torch-ac A2C (fps)", ""),
+    ("ours PPO dcrl", "torch-ac PPO", "DCRL PPO / torch-ac PPO (fps)", ">= 1.5"),
+    ("ours PPO dcrl async", "torch-ac PPO", "DCRL PPO async / torch-ac PPO (fps)", ">= 1.5"),
+    ("ours PPO recurrent async", "torch-ac PPO", "recurrent async / torch-ac PPO (fps)", ">= 2"),
+    ("ours PPO recurrent async", "ours PPO dcrl async", "DCRL / recurrent, async (wall)", "<= 1.1"),
+    ("ours PPO recurrent", "torch-ac PPO", "recurrent PPO / torch-ac PPO (fps)", ">= 2"),
+    ("ours PPO dcrl", "sb3-contrib RecurrentPPO", "DCRL PPO / sb3-contrib (fps)", ">= 4"),
+    ("ours PPO recurrent", "sb3-contrib RecurrentPPO", "recurrent PPO / sb3-contrib (fps)", ">= 4"),
+    ("ours PPO recurrent", "ours PPO dcrl", "DCRL / recurrent, PPO (wall time)", "<= 1.1"),
+    ("ours A2C recurrent", "ours A2C dcrl", "DCRL / recurrent, A2C (wall time)", ""),
+    ("ours A2C dcrl", "torch-ac A2C", "DCRL A2C / torch-ac A2C (fps)", ">= 1.2"),
 ]
 
 
@@ -86,16 +97,20 @@ def main() -> None:
         for name in names:
             result = CONTENDERS[name](args.frames, round_)
             results[name].append(result)
-            print(f"  round {round_ + 1}  {name:26s} {result['fps']:7.0f} fps  "
-                  f"return {result['return']:.3f}", flush=True)  # fmt: skip
+            line = (
+                f"{result['fps']:7.0f} fps  {result['wall']:6.1f} s  return {result['return']:.3f}"
+            )
+            print(f"  round {round_ + 1}  {name:26s} {line}", flush=True)
     median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
-    print("\nmedian frames/s")
+    wall = {n: statistics.median(r["wall"] for r in rs) for n, rs in results.items()}
+    print("\nmedian frames/s (training), median whole-process seconds (start-up included)")
     for name, fps in median.items():
-        print(f"  {name:26s} {fps:7.0f}")
+        print(f"  {name:26s} {fps:7.0f}  {wall[name]:6.1f} s")
     print("\nratios")
     for a, b, label, target in RATIOS:
         if a in median and b in median:
-            print(f"  {label:38s} {median[a] / median[b]:5.2f}   target {target or '-'}")
+            print(f"  {label:38s} {median[a] / median[b]:5.2f}   target {target or '-'}   "
+                  f"whole process {wall[b] / wall[a]:5.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

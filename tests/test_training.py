@@ -246,3 +246,43 @@ def test_observation_keys_choose_what_the_networks_read(tmp_path):
         ).validate()
     )
     assert summary["frames"] == 256 and summary["episodes"] == 4
+
+
+def test_async_collector_batches_continue_each_other_and_the_policy_lags_one_update(tmp_path):
+    from torchrl_dcrl.training.loop import collect, setup
+
+    config = TrainConfig(
+        **{**PPO_SMALL, "algo": "dcrl", "collector": "async", "log_dir": str(tmp_path)}
+    ).validate()
+    run = setup(config)
+    run.config.total_frames = 3 * config.frames_per_batch
+    batches = []
+    for batch in collect(run):
+        batches.append(batch.clone())
+        if len(batches) == 1:  # an update between the batches: new actor weights
+            with torch.no_grad():
+                for p in run.agent.actor.parameters():
+                    p.add_(0.05 * torch.randn_like(p))
+    assert [b.shape for b in batches] == [(4, 32)] * 3
+    for before, after in zip(batches, batches[1:], strict=False):
+        # each env's next batch starts where its last one ended (or at a reset)
+        running = ~before["next", "done"][:, -1, 0]
+        assert running.any()
+        torch.testing.assert_close(
+            before["next", "observation"][running, -1], after["observation"][running, 0]
+        )
+        for key in ("actor_h", "oracle_h", "standard_h"):  # recurrent states carried over
+            torch.testing.assert_close(
+                before["next", key][running, -1], after[key][running, 0], atol=1e-6, rtol=0
+            )
+    # batch 2 was being collected during the update after batch 1; batch 3 acts with the new
+    # weights: its recorded log-probabilities are those of the updated actor
+    from torchrl.envs import ExplorationType, set_exploration_type
+    from torchrl.modules import set_recurrent_mode
+
+    last = batches[2]
+    with torch.no_grad(), set_recurrent_mode(True), set_exploration_type(ExplorationType.RANDOM):
+        dist = run.agent.actor.get_dist(last.select(*run.agent.actor.in_keys, strict=False))
+    torch.testing.assert_close(
+        dist.log_prob(last["action"]), last["action_log_prob"], atol=1e-4, rtol=0
+    )

@@ -111,9 +111,12 @@ class TrainConfig:
     logger: Literal["csv", "tensorboard", "wandb"] = _help("metrics backend", default="csv")
     checkpoint_every: int = _help("updates between checkpoints", default=10)
     resume: str = _help("continue the run whose log dir this is", default="")
-    collector: Literal["single", "multi", "ray"] = _help(
-        "single: one process; multi: worker processes (MultiCollector); ray: remote workers "
-        "on a Ray cluster (RayCollector; needs the [distributed] extra)",
+    collector: Literal["single", "async", "multi", "ray"] = _help(
+        "single: one process, collection and learning take turns; async: one collector "
+        "process collects the next batch while the learner updates on this one (the policy "
+        "that collects lags the learner by at most one update; docs/training.md); multi: "
+        "worker processes, synchronous (MultiCollector); ray: remote workers on a Ray cluster "
+        "(RayCollector; needs the [distributed] extra)",
         default="single",
     )
     num_workers: int = _help("collector workers with --collector multi or ray", default=2)
@@ -178,7 +181,7 @@ class TrainConfig:
             raise ConfigError("--lr, --clip-epsilon and --max-grad-norm must be > 0")
         if self.collector == "ray":
             require_ray("--collector ray")
-        if self.collector != "single" and self.num_envs % self.num_workers:
+        if self.collector in ("multi", "ray") and self.num_envs % self.num_workers:
             raise ConfigError(
                 f"--num-envs {self.num_envs} must be a multiple of --num-workers {self.num_workers}"
             )

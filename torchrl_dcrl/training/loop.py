@@ -12,6 +12,8 @@ import random
 import sys
 import time
 from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector, MultiCollector
+from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_dcrl.envs import make_env
@@ -48,7 +51,7 @@ from torchrl_dcrl.training.health import (
 )
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 
-__all__ = ["main", "train", "update"]
+__all__ = ["Run", "RunState", "main", "minibatches", "setup", "train", "update"]
 
 #: Config fields that define the run; a resumed run must agree on them with its checkpoint.
 IDENTITY = (
@@ -88,6 +91,16 @@ def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
+
+
+def _make_process_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
+    """:func:`_make_env` run inside a collector process, which steps with one torch thread.
+
+    The policy acts on batches of a few envs, where more threads only add synchronization;
+    the learner keeps the other core(s).
+    """
+    torch.set_num_threads(1)
+    return _make_env(config, num_envs, seed, policy)
 
 
 def _make_worker_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
@@ -131,11 +144,11 @@ def _logger(config: TrainConfig, log_dir: Path):
 
 
 def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
-    per_worker = config.num_envs // config.num_workers
-    maker = _make_worker_env if config.collector == "ray" else _make_env
+    workers = 1 if config.collector == "async" else config.num_workers
+    per_worker = config.num_envs // workers
+    maker = {"ray": _make_worker_env, "single": _make_env}.get(config.collector, _make_process_env)
     makers = [
-        partial(maker, config, per_worker, seed + 1000 * w, agent.policy)
-        for w in range(config.num_workers)
+        partial(maker, config, per_worker, seed + 1000 * w, agent.policy) for w in range(workers)
     ]
     if config.collector == "ray":
         from torchrl.collectors.distributed import RayCollector
@@ -153,13 +166,14 @@ def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
             remote_configs={"num_cpus": 1, "num_gpus": 0, "memory": 2 * 1024**3},
         )
         collector.update_policy_weights_()  # the workers start from the learner's weights
-    elif config.collector == "multi":
+    elif config.collector in ("multi", "async"):
         collector = MultiCollector(
             makers,
             agent.policy,
             frames_per_batch=config.frames_per_batch,
             total_frames=total_frames,
-            sync=True,
+            # async: the worker collects batch k + 1 while the learner updates on batch k
+            sync=config.collector == "multi",
             # workers keep their own copy, refreshed by update_policy_weights_() after each
             # update: never a mix of two weight versions inside one step
             weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
@@ -178,64 +192,71 @@ def _as_sequences(batch: TensorDictBase) -> TensorDictBase:
     return batch.reshape(-1, batch.shape[-1])
 
 
+def minibatches(batch: TensorDictBase, config: TrainConfig) -> Iterator[TensorDictBase]:
+    """The minibatches of one update, in order: A2C the whole batch; PPO ``epochs`` passes.
+
+    PPO cuts the ``[envs, T]`` batch into slices of ``sequence_length`` steps (each starts from
+    the recurrent states recorded at its first step), puts them in a TorchRL replay buffer
+    (``LazyTensorStorage``, ``SamplerWithoutReplacement``) and draws each epoch's shuffled
+    minibatches of ``minibatch_size // sequence_length`` whole slices from it, as TorchRL's PPO
+    examples do. Every slice appears once per epoch.
+    """
+    if config.objective == "a2c":
+        yield batch
+        return
+    envs, steps = batch.shape
+    length = config.sequence_length
+    slices = batch.reshape(envs, steps // length, length).reshape(-1, length)
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(len(slices)),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=max(1, config.minibatch_size // length),
+    )
+    buffer.extend(slices)
+    for _ in range(config.epochs):
+        yield from buffer
+
+
 def update(
     agent: Agent, optimizer: torch.optim.Optimizer, batch: TensorDictBase, config: TrainConfig
 ) -> dict[str, float]:
     """One update on a fresh ``[envs, T]`` batch: advantages once, then the optimizer steps.
 
-    A2C takes one step on the whole batch. PPO cuts the batch into slices of
-    ``sequence_length`` steps, each starting from the recurrent states recorded while acting,
-    and takes ``epochs`` passes over shuffled minibatches of slices.
-
-    Each network's gradient is clipped on its own (``config.grad_clip``); the metrics hold
-    each one's norm before clipping (``grad_norm_<network>``) and the share of saturated units
-    in each network's tanh head (``saturation_<network>``, docs/training.md).
+    The advantages are computed with the parameters the update starts from; then one
+    optimizer step per minibatch of :func:`minibatches`. Each network's gradient is clipped on
+    its own (``config.grad_clip``); the metrics hold each one's norm before clipping
+    (``grad_norm_<network>``) and the share of saturated units in each network's tanh head
+    (``saturation_<network>``, docs/training.md).
 
     Returns:
         The mean of every loss term and diagnostic over the optimizer steps.
     """
     loss = agent.loss
     with torch.no_grad():
-        loss.value_estimator(batch)  # the dual advantage, with the parameters that collected
+        loss.value_estimator(batch)  # the dual advantage, before any step
     # only what the loss reads: indexing minibatches out of every recorded entry costs time
     batch = batch.select(*loss.in_keys, *loss.value_estimator.out_keys, "is_init", strict=False)
-    if config.objective == "a2c":
-        minibatches = [[batch]]
-    else:
-        envs, steps = batch.shape
-        length = config.sequence_length
-        slices = batch.reshape(envs, steps // length, length).reshape(-1, length)
-        per_minibatch = max(1, config.minibatch_size // length)
-        minibatches = [
-            [slices[idx] for idx in torch.randperm(len(slices)).split(per_minibatch)]
-            for _ in range(config.epochs)
-        ]
     groups = network_parameters(loss)
-    saturation = HeadSaturation(
-        {
-            "actor": loss.actor_network,
-            **{critic: loss.critic_network(critic) for critic in loss.critics},
-        }
-    )
+    networks = {"actor": loss.actor_network}
+    networks.update({critic: loss.critic_network(critic) for critic in loss.critics})
+    saturation = HeadSaturation(networks)
     sums: dict[str, float] = {}
     count = 0
     with saturation:
-        for epoch in minibatches:
-            for minibatch in epoch:
-                out = loss(minibatch)
-                total = sum(v for k, v in out.items() if k.startswith("loss_"))
-                optimizer.zero_grad(set_to_none=True)
-                total.backward()
-                norms = clip_grad_norms(
-                    groups, config.max_grad_norm, per_network=config.grad_clip == "per_network"
-                )
-                optimizer.step()
-                metrics = {key: value.item() for key, value in out.items()}
-                metrics["grad_norm"] = norms.pop("total")
-                metrics.update({f"grad_norm_{name}": norm for name, norm in norms.items()})
-                for key, value in metrics.items():
-                    sums[key] = sums.get(key, 0.0) + value
-                count += 1
+        for minibatch in minibatches(batch, config):
+            out = loss(minibatch)
+            total = sum(v for k, v in out.items() if k.startswith("loss_"))
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            per_network = config.grad_clip == "per_network"
+            norms = clip_grad_norms(groups, config.max_grad_norm, per_network=per_network)
+            optimizer.step()
+            metrics = {key: value.item() for key, value in out.items()}
+            metrics["grad_norm"] = norms.pop("total")
+            metrics.update({f"grad_norm_{name}": norm for name, norm in norms.items()})
+            for key, value in metrics.items():
+                sums[key] = sums.get(key, 0.0) + value
+            count += 1
     means = {key: value / count for key, value in sums.items()}
     means.update({f"saturation_{k}": v for k, v in saturation.fractions().items()})
     return means
@@ -257,6 +278,88 @@ def _resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
     return stored.validate(), state
 
 
+@dataclass
+class RunState:
+    """Where a run stands: what a checkpoint holds besides the networks and the optimizer.
+
+    Examples:
+        >>> state = RunState(frames=2048, updates=1, recent_returns=[1.0])
+        >>> RunState.from_checkpoint(state.to_checkpoint()).frames
+        2048
+    """
+
+    frames: int = 0
+    updates: int = 0
+    wall_s: float = 0.0
+    recent_returns: deque = field(default_factory=deque)
+    recent_lengths: deque = field(default_factory=deque)
+    env_seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.recent_returns = deque(self.recent_returns, maxlen=100)
+        self.recent_lengths = deque(self.recent_lengths, maxlen=100)
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, Any]) -> RunState:
+        """The run state stored in a checkpoint (an empty dict: a fresh run)."""
+        return cls(
+            frames=state.get("frames", 0),
+            updates=state.get("updates", 0),
+            wall_s=state.get("wall_s", 0.0),
+            recent_returns=state.get("recent_returns", []),
+            recent_lengths=state.get("recent_lengths", []),
+            env_seed=state.get("env_seed", 0),
+        )
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        """The entries of a checkpoint that hold this state."""
+        return {
+            "frames": self.frames,
+            "updates": self.updates,
+            "wall_s": self.wall_s,
+            "recent_returns": list(self.recent_returns),
+            "recent_lengths": list(self.recent_lengths),
+            "env_seed": self.env_seed,
+        }
+
+    def episodes_ended(self, batch: TensorDictBase) -> tuple[list[float], list[float]]:
+        """Record the returns and lengths of the episodes that end in ``batch``; return them."""
+        done = batch["next", "done"].squeeze(-1)
+        returns = batch["next", "episode_reward"][done].flatten().tolist()
+        lengths = batch["next", "step_count"][done].flatten().tolist()
+        self.recent_returns.extend(returns)
+        self.recent_lengths.extend(lengths)
+        return returns, lengths
+
+
+@dataclass
+class Run:
+    """One training run: its settings, networks, optimizer, logger, state and health monitors."""
+
+    config: TrainConfig
+    agent: Agent
+    optimizer: torch.optim.Optimizer
+    log_dir: Path
+    logger: Any
+    state: RunState
+    returns_seen: MonteCarloReturns
+    alarm: SaturationAlarm = field(default_factory=SaturationAlarm)
+    health: dict[str, list[float]] = field(default_factory=dict)
+    progress: Any = None
+
+    @property
+    def remaining_frames(self) -> int:
+        """Frames left to collect: the budget rounded up to whole batches."""
+        per_batch = self.config.frames_per_batch
+        return -(-(self.config.total_frames - self.state.frames) // per_batch) * per_batch
+
+    @property
+    def guide_schedule(self) -> LinearDecay:
+        """Oracle Guiding's keep-probability against frames."""
+        config = self.config
+        return LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
+
+
 def _load_state(agent: Agent, optimizer, state: dict[str, Any]) -> None:
     try:
         agent.loss.load_state_dict(state["loss"])
@@ -268,15 +371,15 @@ def _load_state(agent: Agent, optimizer, state: dict[str, Any]) -> None:
     random.setstate(state["rng"]["python"])
 
 
-def setup(config: TrainConfig) -> dict[str, Any]:
+def setup(config: TrainConfig) -> Run:
     """Everything before the first frame: config, seeds, networks, optimizer, resume state.
 
     Raises:
         ConfigError, CheckpointError, ValueError, KeyError, ImportError: bad input, named.
     """
-    state: dict[str, Any] = {}
+    stored: dict[str, Any] = {}
     if config.resume:
-        config, state = _resume_config(config)
+        config, stored = _resume_config(config)
     config.validate()
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -284,137 +387,152 @@ def setup(config: TrainConfig) -> dict[str, Any]:
     agent = build_agent(config)
     agent.loss.to(config.device)
     optimizer = _optimizer(config, agent.loss.parameters())
-    if state:
-        _load_state(agent, optimizer, state)
+    if stored:
+        _load_state(agent, optimizer, stored)
     log_dir = Path(config.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
-    frames = state.get("frames", 0)
-    if state:
-        trim_scalars(log_dir / METRICS / "scalars", frames)
+    state = RunState.from_checkpoint(stored)
+    if stored:
+        trim_scalars(log_dir / METRICS / "scalars", state.frames)
+    # a resumed run reseeds its envs (their state is not checkpointed); the RNGs of torch,
+    # numpy and random continue from the checkpoint
+    state.env_seed = config.seed + 7919 * state.updates
     (log_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-    return {
-        "config": config,
-        "agent": agent,
-        "optimizer": optimizer,
-        "state": state,
-        "log_dir": log_dir,
-        "logger": _logger(config, log_dir),
+    return Run(
+        config, agent, optimizer, log_dir, _logger(config, log_dir), state,
+        returns_seen=MonteCarloReturns(config.gamma),
+    )  # fmt: skip
+
+
+def collect(run: Run) -> Iterator[TensorDictBase]:
+    """Collect the remaining frames batch by batch, each with the critics' states recorded.
+
+    The collector's policy is the actor alone; :class:`~torchrl_dcrl.modules.RecordRecurrentStates`
+    then writes every recurrent critic's state at each step (with the critics' current
+    parameters), continuing from the previous batch of the same envs.
+    """
+    agent = run.agent
+    if agent.guided:
+        set_keep_probability(agent.actor, run.guide_schedule(run.state.frames))
+    collector = _collector(run.config, agent, run.remaining_frames, run.state.env_seed)
+    agent.memory.reset()  # the reseeded envs start new episodes
+    run.returns_seen.reset()
+    try:
+        for batch in collector:
+            yield agent.memory(_as_sequences(batch))
+            collector.update_policy_weights_()  # after the update the caller made on it
+    finally:
+        collector.shutdown()
+
+
+def learn(run: Run, batch: TensorDictBase) -> dict[str, float]:
+    """Estimate the advantages and update on ``batch``; return the update's metrics."""
+    state, agent = run.state, run.agent
+    state.frames += batch.numel()
+    estimator = agent.loss.value_estimator
+    if hasattr(estimator, "set_frames"):
+        estimator.set_frames(state.frames)  # what a beta schedule reads
+    metrics = update(agent, run.optimizer, batch, run.config)
+    state.updates += 1
+    if agent.guided:
+        metrics["keep_probability"] = run.guide_schedule(state.frames)
+        set_keep_probability(agent.actor, metrics["keep_probability"])
+    return metrics
+
+
+def watch_health(run: Run, batch: TensorDictBase, metrics: dict[str, float]) -> None:
+    """Add the critics' Monte-Carlo fit to ``metrics``; warn about saturated heads."""
+    run.returns_seen.add(batch, run.agent.loss.critics)  # the values the update wrote
+    for critic in run.agent.loss.critics:
+        ev = run.returns_seen.explained_variance(critic)
+        if ev is not None:
+            metrics[f"mc_explained_variance_{critic}"] = ev
+    for key, value in metrics.items():
+        if key.startswith(HEALTH_METRICS):
+            run.health.setdefault(key, []).append(value)
+    saturation = {
+        k.removeprefix("saturation_"): v for k, v in metrics.items() if k.startswith("saturation_")
     }
+    for line in run.alarm.update(saturation, run.state.updates):
+        _warn(f"warning: {line}", run.progress)
 
 
-def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> dict[str, Any]:
+def log(run: Run, batch: TensorDictBase, metrics: dict[str, float], returns, lengths) -> None:
+    """Log the update's metrics and the episodes that ended; move the progress bar."""
+    state = run.state
+    metrics["fps"] = state.frames / state.wall_s
+    if returns:
+        metrics["episode_return"] = float(np.mean(returns))
+        metrics["episode_length"] = float(np.mean(lengths))
+    for key, value in metrics.items():
+        run.logger.log_scalar(f"train/{key}", value, step=state.frames)
+    if run.progress is not None:
+        run.progress.update(batch.numel())
+        recent = state.recent_returns
+        run.progress.set_postfix(
+            fps=f"{metrics['fps']:.0f}", ret=f"{np.mean(recent) if recent else float('nan'):.3f}"
+        )
+
+
+def checkpoint(run: Run) -> None:
+    """Write the run's checkpoint (atomically): networks, optimizer, run state, RNG states."""
+    save_checkpoint(
+        run.log_dir,
+        {
+            "config": run.config.to_dict(),
+            **run.state.to_checkpoint(),
+            "loss": run.agent.loss.state_dict(),
+            "optimizer": run.optimizer.state_dict(),
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy": np.random.get_state(),
+                "python": random.getstate(),
+            },
+        },
+    )
+
+
+def train(config: TrainConfig, *, _prepared: Run | None = None) -> dict[str, Any]:
     """Train, checkpoint, evaluate without the state, and write ``summary.json``.
+
+    The loop is torch-ac's two verbs over one :class:`Run`: :func:`collect` a batch (critics'
+    states recorded), :func:`learn` from it (advantages, then the optimizer steps), then
+    :func:`watch_health`, :func:`log` and, every ``checkpoint_every`` updates,
+    :func:`checkpoint`.
 
     Args:
         config: the run's settings (``config.resume`` continues a killed run).
 
     Returns:
         The summary: ``frames``, ``wall_s``, ``fps``, ``train_return`` (mean of the last 100
-        training episodes), ``eval_return``, ``eval_success_rate``, ``config`` and more.
+        training episodes), ``eval_return``, ``eval_success_rate``, ``health``, ``config``.
     """
     run = _prepared or setup(config)
-    config, agent, optimizer, state = run["config"], run["agent"], run["optimizer"], run["state"]
-    log_dir, logger = run["log_dir"], run["logger"]
-    frames, updates = state.get("frames", 0), state.get("updates", 0)
-    wall = state.get("wall_s", 0.0)
-    recent = deque(state.get("recent_returns", []), maxlen=100)
-    recent_lengths = deque(state.get("recent_lengths", []), maxlen=100)
-    schedule = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
-    returns_seen = MonteCarloReturns(config.gamma)
-    alarm = SaturationAlarm()
-    health: dict[str, list[float]] = {}
-    # whole batches: the budget is rounded up to a multiple of the frames per batch
-    remaining = -(-(config.total_frames - frames) // config.frames_per_batch)
-    remaining *= config.frames_per_batch
-    # a resumed run reseeds its envs (their state is not checkpointed); the RNGs of torch,
-    # numpy and random continue from the checkpoint
-    segment_seed = config.seed + 7919 * updates
-
-    def checkpoint() -> None:
-        save_checkpoint(
-            log_dir,
-            {
-                "config": config.to_dict(),
-                "frames": frames,
-                "updates": updates,
-                "wall_s": wall,
-                "loss": agent.loss.state_dict(),
-                "optimizer": optimizer.state_dict(),
-                "recent_returns": list(recent),
-                "recent_lengths": list(recent_lengths),
-                "env_seed": segment_seed,
-                "rng": {
-                    "torch": torch.get_rng_state(),
-                    "numpy": np.random.get_state(),
-                    "python": random.getstate(),
-                },
-            },
-        )
-
-    if remaining > 0:
-        if agent.guided:
-            set_keep_probability(agent.actor, schedule(frames))
-        collector = _collector(config, agent, remaining, segment_seed)
-        agent.memory.reset()  # the reseeded envs start new episodes
-        returns_seen.reset()
-        progress = _progress(config, frames)
+    config, state = run.config, run.state
+    if run.remaining_frames > 0:
+        run.progress = _progress(config, state.frames)
         start = time.perf_counter()
         try:
-            for batch in collector:
-                batch = agent.memory(_as_sequences(batch))
-                frames += batch.numel()
-                done = batch["next", "done"].squeeze(-1)
-                returns = batch["next", "episode_reward"][done].flatten().tolist()
-                lengths = batch["next", "step_count"][done].flatten().tolist()
-                recent.extend(returns)
-                recent_lengths.extend(lengths)
-                estimator = agent.loss.value_estimator
-                if hasattr(estimator, "set_frames"):
-                    estimator.set_frames(frames)  # what a beta schedule reads
-                metrics = update(agent, optimizer, batch, config)
-                updates += 1
-                returns_seen.add(batch, agent.loss.critics)  # values written by the update
-                for critic in agent.loss.critics:
-                    ev = returns_seen.explained_variance(critic)
-                    if ev is not None:
-                        metrics[f"mc_explained_variance_{critic}"] = ev
-                for key, value in metrics.items():
-                    if key.startswith(HEALTH_METRICS):
-                        health.setdefault(key, []).append(value)
-                saturation = {
-                    k.removeprefix("saturation_"): v
-                    for k, v in metrics.items()
-                    if k.startswith("saturation_")
-                }
-                for line in alarm.update(saturation, updates):
-                    _warn(f"warning: {line}", progress)
-                if agent.guided:
-                    metrics["keep_probability"] = schedule(frames)
-                    set_keep_probability(agent.actor, metrics["keep_probability"])
-                collector.update_policy_weights_()
+            for batch in collect(run):
+                returns, lengths = state.episodes_ended(batch)
+                metrics = learn(run, batch)
+                watch_health(run, batch, metrics)
                 now = time.perf_counter()
-                wall, start = wall + now - start, now
-                metrics["fps"] = frames / wall
-                if returns:
-                    metrics["episode_return"] = float(np.mean(returns))
-                    metrics["episode_length"] = float(np.mean(lengths))
-                for key, value in metrics.items():
-                    logger.log_scalar(f"train/{key}", value, step=frames)
-                if updates % config.checkpoint_every == 0:
-                    checkpoint()
+                state.wall_s, start = state.wall_s + now - start, now
+                log(run, batch, metrics, returns, lengths)
+                if state.updates % config.checkpoint_every == 0:
+                    checkpoint(run)
                     start += time.perf_counter() - now  # checkpoints are not training time
-                if progress is not None:
-                    progress.update(batch.numel())
-                    progress.set_postfix(
-                        fps=f"{metrics['fps']:.0f}",
-                        ret=f"{np.mean(recent) if recent else float('nan'):.3f}",
-                    )
         finally:
-            collector.shutdown()
-            if progress is not None:
-                progress.close()
-        checkpoint()
+            if run.progress is not None:
+                run.progress.close()
+        checkpoint(run)
+    return finish(run)
 
+
+def finish(run: Run) -> dict[str, Any]:
+    """Evaluate the actor without the state; write ``summary.json`` and the plots."""
+    config, state, agent = run.config, run.state, run.agent
     if agent.guided:
         set_keep_probability(agent.actor, 0.0)  # deployed without the state
     eval_start = time.perf_counter()
@@ -427,29 +545,26 @@ def train(config: TrainConfig, *, _prepared: dict[str, Any] | None = None) -> di
         **env_kwargs(config),
     )
     for key in ("eval_return", "eval_success_rate"):
-        logger.log_scalar(f"eval/{key.removeprefix('eval_')}", results[key], step=frames)
+        run.logger.log_scalar(f"eval/{key.removeprefix('eval_')}", results[key], step=state.frames)
+    recent, lengths = state.recent_returns, state.recent_lengths
     summary = {
-        "frames": frames,
-        "updates": updates,
-        "wall_s": wall,
-        "fps": frames / wall if wall else float("nan"),
+        "frames": state.frames,
+        "updates": state.updates,
+        "wall_s": state.wall_s,
+        "fps": state.frames / state.wall_s if state.wall_s else float("nan"),
         "train_return": float(np.mean(recent)) if recent else float("nan"),
-        "train_length": float(np.mean(recent_lengths)) if recent_lengths else float("nan"),
+        "train_length": float(np.mean(lengths)) if lengths else float("nan"),
         **results,
         "eval_s": time.perf_counter() - eval_start,
-        "health": _health_summary(health, alarm),
+        "health": _health_summary(run.health, run.alarm),
         "config": config.to_dict(),
     }
-    (log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    curve = plot_learning_curve(
-        log_dir / METRICS / "scalars",
-        log_dir / "learning_curve.png",
-        f"{config.algo} on {config.env}",
-    )
+    (run.log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    title = f"{config.algo} on {config.env}"
+    scalars = run.log_dir / METRICS / "scalars"
+    curve = plot_learning_curve(scalars, run.log_dir / "learning_curve.png", title)
     summary["learning_curve"] = str(curve) if curve else None
-    diagnostics = plot_health(
-        log_dir / METRICS / "scalars", log_dir / "health.png", f"{config.algo} on {config.env}"
-    )
+    diagnostics = plot_health(scalars, run.log_dir / "health.png", title)
     summary["health_plot"] = str(diagnostics) if diagnostics else None
     return summary
 
@@ -499,13 +614,13 @@ def main(defaults: dict[str, Any], argv: list[str] | None = None, prog: str | No
         message = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"{prog or 'train'}: error: {message}", file=sys.stderr)
         return 2
-    summary = train(run["config"], _prepared=run)
+    summary = train(run.config, _prepared=run)
     print(
-        f"{run['config'].algo} on {run['config'].env}: {summary['frames']} frames in "
+        f"{run.config.algo} on {run.config.env}: {summary['frames']} frames in "
         f"{summary['wall_s']:.0f} s ({summary['fps']:.0f} fps); train return "
         f"{summary['train_return']:.3f}; eval without state: return "
         f"{summary['eval_return']:.3f}, success {summary['eval_success_rate']:.0%} "
         f"over {summary['episodes']} episodes"
     )
-    print(f"logs, checkpoint, summary.json and learning_curve.png in {run['log_dir']}")
+    print(f"logs, checkpoint, summary.json and learning_curve.png in {run.log_dir}")
     return 0
