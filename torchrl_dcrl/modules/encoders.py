@@ -240,7 +240,7 @@ class VectorEncoder(nn.Module):
 
 
 #: How the concatenated branch features are projected to the embedding (decision 14).
-EMBEDDING_NORMS = ("layer", "none")
+EMBEDDING_NORMS = ("layer", "layer_linear", "none")
 
 
 def _is_code_grid(spec: TensorSpec) -> bool:
@@ -315,8 +315,12 @@ class ObservationEncoder(nn.Module):
         self.keys = list(specs)
         self.branches = nn.ModuleList(_branch(k, s, grid_coding) for k, s in specs.items())
         width = sum(b.out_features for b in self.branches)
-        norm = nn.LayerNorm(out_features) if embedding_norm == "layer" else nn.Identity()
-        self.projection = nn.Sequential(nn.Linear(width, out_features), norm, nn.ReLU())
+        layers = [nn.Linear(width, out_features)]
+        if embedding_norm != "none":
+            layers.append(nn.LayerNorm(out_features))
+        if embedding_norm != "layer_linear":
+            layers.append(nn.ReLU())
+        self.projection = nn.Sequential(*layers)
         self.out_features = out_features
         orthogonal_init(self)
 

@@ -90,9 +90,10 @@ class TrainConfig:
         "(BabyAI's models)",
         default="scale",
     )
-    embedding_norm: Literal["layer", "none"] = _help(
-        "layer: a LayerNorm in every encoder's projection, so embeddings have a fixed scale "
-        "in front of the tanh heads; none: Linear + ReLU",
+    embedding_norm: Literal["layer", "layer_linear", "none"] = _help(
+        "layer: Linear + LayerNorm + ReLU in every encoder's projection, so embeddings have a "
+        "fixed scale in front of the tanh heads and the LSTMs; layer_linear: Linear + "
+        "LayerNorm (zero mean, unit variance); none: Linear + ReLU",
         default="layer",
     )
     observation_keys: str = _help(

@@ -82,6 +82,10 @@ def plot_health(scalars_dir: str | Path, out: str | Path, title: str) -> Path | 
                 label = name.removeprefix(prefix) or name
                 ax.plot(steps, values, label=label, lw=1)
                 drawn += 1
+        if prefix == "mc_explained_variance_" and ax.lines:
+            # early on the returns barely vary and the figure is hugely negative: clip the view
+            ax.set_ylim(-1.0, 1.05)
+            panel += " (view clipped at -1)"
         ax.set_title(panel, fontsize=9)
         ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(alpha=0.3)
