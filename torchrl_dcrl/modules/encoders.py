@@ -49,7 +49,7 @@ def _flatten_batch(x: torch.Tensor, event_dims: int) -> tuple[torch.Tensor, torc
 
 
 #: How a grid of integer codes enters the conv stack (docs/algorithm.md, decision 14).
-GRID_CODINGS = ("scale", "embed")
+GRID_CODINGS = ("scale", "embed", "raw")
 
 
 def code_bounds(spec: TensorSpec) -> tuple[torch.Tensor, torch.Tensor]:
@@ -79,7 +79,8 @@ class GridEncoder(nn.Module):
     channel in ``[low_c, high_c]``. ``coding="scale"`` maps channel c to
     ``(x - low_c) / (high_c - low_c)`` in [0, 1]; ``coding="embed"`` looks each channel's code
     up in its own learned table (``embedding_dim`` per channel, as BabyAI's models embed
-    MiniGrid's codes) and stacks the tables' outputs as the conv's input channels. Raw codes
+    MiniGrid's codes) and stacks the tables' outputs as the conv's input channels;
+    ``coding="raw"`` feeds the codes as floats (the DCRL authors' input, for comparison). Raw codes
     (up to 10) would put the conv's outputs at the scale of the codes. Grids with both sides
     >= 7 use the rl-starter-files layout (a 2x2 max-pool after the first convolution); smaller
     ones (a 3x3 view, KeyCorridorS3R1's 7x3 grid) would shrink to nothing, so the pool is
@@ -156,6 +157,8 @@ class GridEncoder(nn.Module):
         if self.coding == "embed":
             x = self.embedding(grid.long() + self.offsets)  # [N, W, H, C, E]
             return x.flatten(-2).permute(0, 3, 1, 2)
+        if self.coding == "raw":  # the authors' input: the codes as floats, for comparison
+            return grid.float().permute(0, 3, 1, 2)
         return ((grid.float() - self.low) / self.span).permute(0, 3, 1, 2)
 
     def forward(self, grid: torch.Tensor) -> torch.Tensor:

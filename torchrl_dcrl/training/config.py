@@ -84,10 +84,10 @@ class TrainConfig:
     clip_epsilon: float = _help("PPO ratio clip", default=0.2)
     normalize_advantage: bool = _help("standardize the advantage per minibatch", default=False)
     hidden_size: int = _help("LSTM and embedding width", default=64)
-    grid_coding: Literal["scale", "embed"] = _help(
+    grid_coding: Literal["scale", "embed", "raw"] = _help(
         "how integer-coded grids (MiniGrid views and full grids) enter the conv: scale: each "
         "channel's codes to [0, 1] from the spec's bounds; embed: a learned table per channel "
-        "(BabyAI's models)",
+        "(BabyAI's models); raw: the codes as floats (the DCRL authors' input, for comparison)",
         default="scale",
     )
     embedding_norm: Literal["layer", "layer_linear", "none"] = _help(
