@@ -286,3 +286,23 @@ def test_async_collector_batches_continue_each_other_and_the_policy_lags_one_upd
     torch.testing.assert_close(
         dist.log_prob(last["action"]), last["action_log_prob"], atol=1e-4, rtol=0
     )
+
+
+def test_ppo_minibatches_draw_every_slice_once_per_epoch_from_a_reused_buffer():
+    from tensordict import TensorDict
+
+    from torchrl_dcrl.training.loop import minibatches, slice_buffer
+
+    config = TrainConfig(**{**PPO_SMALL, "epochs": 3}).validate()  # 4 envs x 32, slices of 16
+    buffer = slice_buffer(config)
+    for offset in (0, 1000):  # two updates through the same buffer
+        steps = torch.arange(offset, offset + 128).reshape(4, 32, 1)
+        batch = TensorDict(step=steps, batch_size=[4, 32])
+        drawn = list(minibatches(batch, config, buffer))
+        assert len(drawn) == 3 * 2 and all(mb.batch_size == (4, 16) for mb in drawn)
+        for epoch in range(3):
+            firsts = torch.cat([mb["step"][:, 0, 0] for mb in drawn[2 * epoch : 2 * epoch + 2]])
+            # every slice once: the 8 slice starts of this batch, each a whole run of 16 steps
+            assert sorted(firsts.tolist()) == [offset + 16 * i for i in range(8)]
+            for mb in drawn[2 * epoch : 2 * epoch + 2]:
+                assert (mb["step"].diff(dim=1) == 1).all()

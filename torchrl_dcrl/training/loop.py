@@ -51,7 +51,7 @@ from torchrl_dcrl.training.health import (
 )
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 
-__all__ = ["Run", "RunState", "main", "minibatches", "setup", "train", "update"]
+__all__ = ["Run", "RunState", "main", "minibatches", "setup", "slice_buffer", "train", "update"]
 
 #: Config fields that define the run; a resumed run must agree on them with its checkpoint.
 IDENTITY = (
@@ -192,14 +192,29 @@ def _as_sequences(batch: TensorDictBase) -> TensorDictBase:
     return batch.reshape(-1, batch.shape[-1])
 
 
-def minibatches(batch: TensorDictBase, config: TrainConfig) -> Iterator[TensorDictBase]:
+def slice_buffer(config: TrainConfig) -> TensorDictReplayBuffer:
+    """The replay buffer PPO's minibatches come from: one batch of slices, without replacement.
+
+    Minibatches hold ``minibatch_size // sequence_length`` slices; one buffer serves every
+    update of a run (TorchRL logs each new storage's initialization).
+    """
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(config.frames_per_batch // config.sequence_length),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=max(1, config.minibatch_size // config.sequence_length),
+    )
+
+
+def minibatches(
+    batch: TensorDictBase, config: TrainConfig, buffer: TensorDictReplayBuffer | None = None
+) -> Iterator[TensorDictBase]:
     """The minibatches of one update, in order: A2C the whole batch; PPO ``epochs`` passes.
 
     PPO cuts the ``[envs, T]`` batch into slices of ``sequence_length`` steps (each starts from
     the recurrent states recorded at its first step), puts them in a TorchRL replay buffer
-    (``LazyTensorStorage``, ``SamplerWithoutReplacement``) and draws each epoch's shuffled
-    minibatches of ``minibatch_size // sequence_length`` whole slices from it, as TorchRL's PPO
-    examples do. Every slice appears once per epoch.
+    (:func:`slice_buffer`: ``LazyTensorStorage``, ``SamplerWithoutReplacement``; ``buffer`` is
+    emptied and reused if given) and draws each epoch's shuffled minibatches of whole slices
+    from it, as TorchRL's PPO examples do. Every slice appears once per epoch.
     """
     if config.objective == "a2c":
         yield batch
@@ -207,18 +222,20 @@ def minibatches(batch: TensorDictBase, config: TrainConfig) -> Iterator[TensorDi
     envs, steps = batch.shape
     length = config.sequence_length
     slices = batch.reshape(envs, steps // length, length).reshape(-1, length)
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(len(slices)),
-        sampler=SamplerWithoutReplacement(),
-        batch_size=max(1, config.minibatch_size // length),
-    )
+    if buffer is None:
+        buffer = slice_buffer(config)
+    buffer.empty()
     buffer.extend(slices)
     for _ in range(config.epochs):
         yield from buffer
 
 
 def update(
-    agent: Agent, optimizer: torch.optim.Optimizer, batch: TensorDictBase, config: TrainConfig
+    agent: Agent,
+    optimizer: torch.optim.Optimizer,
+    batch: TensorDictBase,
+    config: TrainConfig,
+    buffer: TensorDictReplayBuffer | None = None,
 ) -> dict[str, float]:
     """One update on a fresh ``[envs, T]`` batch: advantages once, then the optimizer steps.
 
@@ -243,7 +260,7 @@ def update(
     sums: dict[str, float] = {}
     count = 0
     with saturation:
-        for minibatch in minibatches(batch, config):
+        for minibatch in minibatches(batch, config, buffer):
             out = loss(minibatch)
             total = sum(v for k, v in out.items() if k.startswith("loss_"))
             optimizer.zero_grad(set_to_none=True)
@@ -346,6 +363,7 @@ class Run:
     alarm: SaturationAlarm = field(default_factory=SaturationAlarm)
     health: dict[str, list[float]] = field(default_factory=dict)
     progress: Any = None
+    buffer: TensorDictReplayBuffer | None = None
 
     @property
     def remaining_frames(self) -> int:
@@ -432,7 +450,9 @@ def learn(run: Run, batch: TensorDictBase) -> dict[str, float]:
     estimator = agent.loss.value_estimator
     if hasattr(estimator, "set_frames"):
         estimator.set_frames(state.frames)  # what a beta schedule reads
-    metrics = update(agent, run.optimizer, batch, run.config)
+    if run.buffer is None and run.config.objective == "ppo":
+        run.buffer = slice_buffer(run.config)
+    metrics = update(agent, run.optimizer, batch, run.config, run.buffer)
     state.updates += 1
     if agent.guided:
         metrics["keep_probability"] = run.guide_schedule(state.frames)
