@@ -1,0 +1,56 @@
+"""Seconds per learner update (advantages + PPO's 32 minibatch steps) on collected batches.
+
+    python benchmarks/update_cost.py [--algo dcrl] [--compile-encoders]
+
+MiniGrid DoorKey-5x5, 7x7 view, 16 envs x 128 steps, slices of 4, one torch thread: the
+throughput benchmark's DCRL PPO setting. Collects 6 batches first, then times one update on
+each; the first one includes any compilation. ``--compile-encoders`` wraps every
+ObservationEncoder's forward in ``torch.compile`` (inductor, static shapes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torchrl.collectors import Collector
+
+from torchrl_dcrl.modules.encoders import ObservationEncoder
+from torchrl_dcrl.training import TrainConfig, build_agent, ppo_defaults
+from torchrl_dcrl.training.loop import _make_env, _optimizer, slice_buffer, update
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", default="dcrl")
+    parser.add_argument("--compile-encoders", action="store_true")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    config = TrainConfig(**ppo_defaults(), env="MiniGrid-DoorKey-5x5-v0", algo=args.algo,
+                         agent_view_size=7, sequence_length=4).validate()  # fmt: skip
+    torch.manual_seed(0)
+    agent = build_agent(config)
+    if args.compile_encoders:
+        for module in agent.loss.modules():
+            if isinstance(module, ObservationEncoder):
+                module.forward = torch.compile(module.forward, dynamic=False)
+    optimizer = _optimizer(config, agent.loss.parameters())
+    env = _make_env(config, config.num_envs, 0, agent.policy)
+    collector = Collector(env, agent.policy, frames_per_batch=config.frames_per_batch,
+                          total_frames=-1)  # fmt: skip
+    batches = [agent.memory(batch) for batch, _ in zip(collector, range(6), strict=False)]
+    collector.shutdown()
+    buffer = slice_buffer(config)
+    times = []
+    for batch in batches:
+        start = time.perf_counter()
+        update(agent, optimizer, batch, config, buffer)
+        times.append(time.perf_counter() - start)
+    label = "compiled encoders" if args.compile_encoders else "eager"
+    print(f"{args.algo} {label}: first update {times[0]:.2f} s (compilation included), then "
+          + ", ".join(f"{t:.2f}" for t in times[1:]) + " s")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
