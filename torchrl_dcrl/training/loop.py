@@ -119,8 +119,9 @@ def _optimizer(config: TrainConfig, params) -> torch.optim.Optimizer:
         return torch.optim.RMSprop(
             params, lr=config.lr, alpha=config.rmsprop_alpha, eps=config.optimizer_eps, foreach=True
         )
-    # foreach: one kernel per op over all tensors (PyTorch enables it by default on GPU only)
-    return torch.optim.Adam(params, lr=config.lr, eps=config.optimizer_eps, foreach=True)
+    # fused: one kernel for the whole step over all tensors (on the CPU too, since PyTorch 2.4);
+    # DCRL PPO's 64 tensors (7x7 view): 0.78-0.86 ms a step, 1.5-2.1 ms with foreach (measured)
+    return torch.optim.Adam(params, lr=config.lr, eps=config.optimizer_eps, fused=True)
 
 
 def _logger(config: TrainConfig, log_dir: Path):
