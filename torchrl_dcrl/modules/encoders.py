@@ -91,7 +91,7 @@ class GridEncoder(nn.Module):
         height: grid height.
         low: per-channel lowest code, ``[C]`` (see :func:`code_bounds`).
         high: per-channel highest code, ``[C]``.
-        coding: ``"scale"`` or ``"embed"``.
+        coding: ``"scale"``, ``"embed"`` or ``"raw"``.
         embedding_dim: features per channel with ``coding="embed"``.
 
     Examples:
@@ -119,7 +119,6 @@ class GridEncoder(nn.Module):
         self.coding = coding
         channels = len(low)
         self.register_buffer("low", low, persistent=False)
-        self.register_buffer("high", high, persistent=False)
         if coding == "embed":
             sizes = (high - low + 1).tolist()
             # one table for all channels, each channel's codes at its own offset
@@ -286,8 +285,10 @@ class ObservationEncoder(nn.Module):
         specs: ``{key: spec}`` in the order the inputs are passed to ``forward``; shapes
             without batch dims.
         out_features: size of the embedding.
-        grid_coding: ``"scale"`` or ``"embed"`` for integer grids (:class:`GridEncoder`).
-        embedding_norm: ``"layer"`` (default) or ``"none"``.
+        grid_coding: ``"scale"``, ``"embed"`` or ``"raw"`` for integer grids
+            (:class:`GridEncoder`).
+        embedding_norm: ``"layer"`` (default: Linear, LayerNorm, ReLU), ``"layer_linear"``
+            (no ReLU) or ``"none"`` (Linear, ReLU).
 
     Examples:
         >>> import torch

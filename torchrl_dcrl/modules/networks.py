@@ -68,6 +68,13 @@ def _specs(spec: Composite, keys: Sequence[str]) -> dict[str, TensorSpec]:
     return out
 
 
+def state_encoder(
+    observation_spec: Composite, embedding: int, encoder: Mapping[str, Any] | None = None
+) -> ObservationEncoder:
+    """The encoder of the privileged ``"state"`` (no recurrence), with ``encoder``'s options."""
+    return ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {}))
+
+
 class Concat(nn.Module):
     """Apply ``module`` to the concatenation of the inputs along the last dimension."""
 
@@ -242,7 +249,7 @@ def make_oracle_critic(
     """
     specs = _specs(observation_spec, observation_keys)
     state = TensorDictModule(
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
+        state_encoder(observation_spec, embedding, encoder),
         [STATE_KEY],
         [f"{name}_state_embedding"],
     )
@@ -275,7 +282,7 @@ def make_state_critic(
         ['state']
     """
     embed = TensorDictModule(
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
+        state_encoder(observation_spec, embedding, encoder),
         [STATE_KEY],
         [f"{name}_embedding"],
     )

@@ -14,12 +14,12 @@ from torchrl.modules import ProbabilisticActor  # noqa: F401  (the return type)
 from torchrl.modules.tensordict_module.rnn import recurrent_mode
 
 from torchrl_dcrl.envs.transforms import STATE_KEY
-from torchrl_dcrl.modules.encoders import ObservationEncoder
 from torchrl_dcrl.modules.networks import (
     _categorical,
     _history,
     _specs,
     categorical_actor,
+    state_encoder,
     value_head,
 )
 
@@ -133,7 +133,7 @@ def make_oracle_guiding_actor(
     n_actions = _categorical(action_spec)[0]
     guidance = OracleGuidance(
         f"{name}_features",
-        ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})),
+        state_encoder(observation_spec, embedding, encoder),
         value_head(hidden + embedding, 64, n_actions, gain=0.01),
         embedding,
     )

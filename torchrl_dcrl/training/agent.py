@@ -69,16 +69,16 @@ def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict)
     value_key = f"{slot}_value"
     if kind is None:
         return None
-    sizes = {"embedding": hidden, "encoder": encoder}
+    shared = {"embedding": hidden, "encoder": encoder}
     if kind == "h":
         return make_history_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, **sizes
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, **shared
         )
     if kind == "hs":
         return make_oracle_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, **sizes
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, **shared
         )
-    return make_state_critic(spec, value_key=value_key, name=f"{slot}_state", **sizes)
+    return make_state_critic(spec, value_key=value_key, name=f"{slot}_state", **shared)
 
 
 def encoder_options(config: TrainConfig) -> dict:

@@ -27,6 +27,7 @@ __all__ = [
     "MonteCarloReturns",
     "SaturationAlarm",
     "clip_grad_norms",
+    "loss_networks",
     "network_parameters",
     "tanh_heads",
 ]
@@ -35,15 +36,20 @@ __all__ = [
 SATURATION_THRESHOLD = 2.0
 
 
-def network_parameters(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
-    """``{"actor": [...], "oracle": [...], "standard": [...]}``: the networks of a DualCriticLoss.
-
-    Only the networks the loss holds; each parameter appears once.
-    """
-    groups = {"actor": loss.actor_network}
+def loss_networks(loss: nn.Module) -> dict[str, nn.Module]:
+    """``{"actor": ..., "oracle": ..., "standard": ...}``: the networks a DualCriticLoss holds."""
+    networks = {"actor": loss.actor_network}
     for critic in getattr(loss, "critics", ()):
-        groups[critic] = loss.critic_network(critic)
-    return {name: [p for p in net.parameters() if p.requires_grad] for name, net in groups.items()}
+        networks[critic] = loss.critic_network(critic)
+    return networks
+
+
+def network_parameters(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
+    """The trainable parameters of each of :func:`loss_networks`; each appears once."""
+    return {
+        name: [p for p in net.parameters() if p.requires_grad]
+        for name, net in loss_networks(loss).items()
+    }
 
 
 def clip_grad_norms(

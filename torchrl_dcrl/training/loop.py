@@ -47,6 +47,7 @@ from torchrl_dcrl.training.health import (
     MonteCarloReturns,
     SaturationAlarm,
     clip_grad_norms,
+    loss_networks,
     network_parameters,
 )
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
@@ -255,9 +256,8 @@ def update(
     # only what the loss reads: indexing minibatches out of every recorded entry costs time
     batch = batch.select(*loss.in_keys, *loss.value_estimator.out_keys, "is_init", strict=False)
     groups = network_parameters(loss)
-    networks = {"actor": loss.actor_network}
-    networks.update({critic: loss.critic_network(critic) for critic in loss.critics})
-    saturation = HeadSaturation(networks)
+    saturation = HeadSaturation(loss_networks(loss))
+    per_network = config.grad_clip == "per_network"
     sums: dict[str, float] = {}
     count = 0
     with saturation:
@@ -266,7 +266,6 @@ def update(
             total = sum(v for k, v in out.items() if k.startswith("loss_"))
             optimizer.zero_grad(set_to_none=True)
             total.backward()
-            per_network = config.grad_clip == "per_network"
             norms = clip_grad_norms(groups, config.max_grad_norm, per_network=per_network)
             optimizer.step()
             metrics = {key: value.item() for key, value in out.items()}
@@ -311,6 +310,7 @@ class RunState:
     wall_s: float = 0.0
     recent_returns: deque = field(default_factory=deque)
     recent_lengths: deque = field(default_factory=deque)
+    #: the envs' seed for this segment: ``seed + 7919 * updates`` at its start (set by setup)
     env_seed: int = 0
 
     def __post_init__(self) -> None:
@@ -326,7 +326,6 @@ class RunState:
             wall_s=state.get("wall_s", 0.0),
             recent_returns=state.get("recent_returns", []),
             recent_lengths=state.get("recent_lengths", []),
-            env_seed=state.get("env_seed", 0),
         )
 
     def to_checkpoint(self) -> dict[str, Any]:
