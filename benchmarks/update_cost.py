@@ -1,11 +1,14 @@
 """Seconds per learner update (advantages + PPO's 32 minibatch steps) on collected batches.
 
     python benchmarks/update_cost.py [--algo dcrl] [--compile-encoders]
+    python benchmarks/update_cost.py --optimizer-step    # Adam's step alone: fused vs foreach
 
 MiniGrid DoorKey-5x5, 7x7 view, 16 envs x 128 steps, slices of 4, one torch thread: the
 throughput benchmark's DCRL PPO setting. Collects 6 batches first, then times one update on
 each; the first one includes any compilation. ``--compile-encoders`` wraps every
 ObservationEncoder's forward in ``torch.compile`` (inductor, static shapes).
+``--optimizer-step`` times only Adam's step on the agent's parameters (random gradients,
+3 x 200 steps), with ``fused=True`` and with ``foreach=True``.
 """
 
 from __future__ import annotations
@@ -21,16 +24,37 @@ from torchrl_dcrl.training import TrainConfig, build_agent, ppo_defaults
 from torchrl_dcrl.training.loop import _make_env, _optimizer, slice_buffer, update
 
 
+def time_optimizer_step(params: list[torch.nn.Parameter]) -> None:
+    for p in params:
+        p.grad = torch.randn_like(p)
+    for kind in ("fused", "foreach"):
+        optimizer = torch.optim.Adam(params, lr=1e-3, **{kind: True})
+        for _ in range(5):
+            optimizer.step()
+        rounds = []
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(200):
+                optimizer.step()
+            rounds.append((time.perf_counter() - start) / 200 * 1000)
+        print(f"Adam {kind} on {len(params)} tensors: " + ", ".join(f"{r:.2f}" for r in rounds)
+              + " ms a step")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="dcrl")
     parser.add_argument("--compile-encoders", action="store_true")
+    parser.add_argument("--optimizer-step", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)
     config = TrainConfig(**ppo_defaults(), env="MiniGrid-DoorKey-5x5-v0", algo=args.algo,
                          agent_view_size=7, sequence_length=4).validate()  # fmt: skip
     torch.manual_seed(0)
     agent = build_agent(config)
+    if args.optimizer_step:
+        time_optimizer_step(list(agent.loss.parameters()))
+        return
     if args.compile_encoders:
         for module in agent.loss.modules():
             if isinstance(module, ObservationEncoder):

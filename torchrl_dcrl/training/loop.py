@@ -121,7 +121,7 @@ def _optimizer(config: TrainConfig, params) -> torch.optim.Optimizer:
             params, lr=config.lr, alpha=config.rmsprop_alpha, eps=config.optimizer_eps, foreach=True
         )
     # fused: one kernel for the whole step over all tensors (on the CPU too, since PyTorch 2.4);
-    # DCRL PPO's 64 tensors (7x7 view): 0.78-0.86 ms a step, 1.5-2.1 ms with foreach (measured)
+    # DCRL PPO's 64 tensors: 0.46-0.47 ms a step, 1.36-1.60 with foreach (update_cost.py)
     return torch.optim.Adam(params, lr=config.lr, eps=config.optimizer_eps, fused=True)
 
 
