@@ -30,6 +30,7 @@ import statistics
 import traceback
 from pathlib import Path
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -53,22 +54,87 @@ PPO_GAMES = [
     "MiniGrid-SimpleCrossingS9N1-v0",
     "MiniGrid-MemoryS7-v0",
 ]
+#: docs/distributed.md's stand-in for the paper's 27 games: four games whose reward depends on
+#: the text mission, which no network here reads (GoToDoor-5x5, GoToObject-6x6-N2, Fetch-5x5-N2,
+#: PutNear-6x6-N2), are replaced by Empty-5x5, Empty-Random-5x5, Dynamic-Obstacles-8x8, MemoryS11
+GAMES_27 = [
+    *A2C_GAMES,
+    "MiniGrid-Empty-8x8-v0",
+    "MiniGrid-DoorKey-8x8-v0",
+    "MiniGrid-LavaGapS6-v0",
+    "MiniGrid-LavaGapS7-v0",
+    "MiniGrid-SimpleCrossingS9N2-v0",
+    "MiniGrid-LavaCrossingS9N1-v0",
+    "MiniGrid-KeyCorridorS3R2-v0",
+    "MiniGrid-MemoryS9-v0",
+    "MiniGrid-UnlockPickup-v0",
+    "MiniGrid-FourRooms-v0",
+    "MiniGrid-MultiRoom-N2-S4-v0",
+    "MiniGrid-RedBlueDoors-6x6-v0",
+    "MiniGrid-Dynamic-Obstacles-5x5-v0",
+    "MiniGrid-DistShift1-v0",
+    "MiniGrid-ObstructedMaze-1Dl-v0",
+    "MiniGrid-Empty-5x5-v0",
+    "MiniGrid-Empty-Random-5x5-v0",
+    "MiniGrid-Dynamic-Obstacles-8x8-v0",
+    "MiniGrid-MemoryS11-v0",
+]
 DEFAULT_VIEW = 3
 #: the training return whose first crossing :func:`frames_to` reports per run
 THRESHOLD = 0.8
 BETAS = {"beta1-5": 0.2, "beta1-3": 1 / 3, "beta1-2": 0.5, "beta2-3": 2 / 3, "beta4-5": 0.8}
 
-#: suite -> (recipe defaults, frames, games, {method name: config overrides})
+#: the paper's input: the image alone (the DCRL authors' networks never read MiniGrid's heading)
+IMAGE_ONLY = {"observation_keys": "observation"}
+A2C_METHODS = {
+    **{a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
+    # issue 7: the adaptive beta against the constant 1/2 of "dcrl", same seeds/frames
+    "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+}
+ABLATIONS = {
+    **{n: {"algo": "dcrl", "beta": b} for n, b in BETAS.items()},
+    "dcrl_noclip": {"algo": "dcrl_noclip"},
+    "dcrl_state": {"algo": "dcrl_state"},
+    "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+    "std_critic_only": {"algo": "recurrent"},
+    "orc_critic_only": {"algo": "uaac"},
+}
+
+
+def image_only(methods: dict[str, dict]) -> dict[str, dict]:
+    """``methods`` with every network reading the image only, as in the paper."""
+    return {name: {**overrides, **IMAGE_ONLY} for name, overrides in methods.items()}
+
+
+#: suite -> (recipe defaults, frames, games, {method name: config overrides}). The ``paper_*``
+#: suites are the paper's protocol (issue 15): the image only; the others observe the heading too
 SUITES = {
+    "paper_a2c": (a2c_defaults, 100_000, A2C_GAMES, image_only(A2C_METHODS)),
+    "paper_27": (
+        a2c_defaults,
+        100_000,
+        GAMES_27,
+        image_only({a: {"algo": a} for a in ("recurrent", "aac", "uaac", "dcrl")}),
+    ),
+    # two games of paper_a2c that the fixed-beta methods learn at 1e5 frames without all
+    # saturating (docs/results.md says how they were picked)
+    "paper_ablation": (
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-6x6-v0", "MiniGrid-KeyCorridorS3R1-v0"],
+        image_only(ABLATIONS),
+    ),
+    "paper_ppo": (
+        ppo_defaults,
+        500_000,
+        PPO_GAMES,
+        image_only({a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")}),
+    ),
     "a2c": (
         a2c_defaults,
         100_000,
         A2C_GAMES,
-        {
-            **{a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
-            # issue 7: the adaptive beta against the constant 1/2 of "dcrl", same seeds/frames
-            "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
-        },
+        A2C_METHODS,
     ),
     "ppo": (
         ppo_defaults,
@@ -90,26 +156,23 @@ SUITES = {
         a2c_defaults,
         100_000,
         ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
-        {
-            **{n: {"algo": "dcrl", "beta": b} for n, b in BETAS.items()},
-            "dcrl_noclip": {"algo": "dcrl_noclip"},
-            "dcrl_state": {"algo": "dcrl_state"},
-            "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
-            "std_critic_only": {"algo": "recurrent"},
-            "orc_critic_only": {"algo": "uaac"},
-        },
+        ABLATIONS,
     ),
 }
 
 #: cells that are the same run as another suite's (same recipe, budget, view and config): at the
 #: suites' own budget and view they are run and read there, not run twice
+_ABLATION_SHARED = {
+    "beta1-2": "dcrl",
+    "dcrl_adaptive": "dcrl_adaptive",
+    "std_critic_only": "recurrent",
+    "orc_critic_only": "uaac",
+}
+#: ... and only for the games the other suite runs (paper_27 holds paper_a2c's 8 games)
 SHARED = {
-    "ablation": {
-        "beta1-2": ("a2c", "dcrl"),
-        "dcrl_adaptive": ("a2c", "dcrl_adaptive"),
-        "std_critic_only": ("a2c", "recurrent"),
-        "orc_critic_only": ("a2c", "uaac"),
-    }
+    "ablation": {m: ("a2c", o) for m, o in _ABLATION_SHARED.items()},
+    "paper_ablation": {m: ("paper_a2c", o) for m, o in _ABLATION_SHARED.items()},
+    "paper_27": {m: ("paper_a2c", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
 }
 
 
@@ -130,23 +193,27 @@ def _have_ray() -> bool:
     return True
 
 
-def home(suite: str, method: str, frames: int, view: int) -> tuple[str, str]:
-    """The (suite, method) whose directory holds ``method``'s runs of ``suite``.
+def home(suite: str, method: str, frames: int, view: int, game: str) -> tuple[str, str]:
+    """The (suite, method) whose directory holds ``method``'s runs of ``suite`` on ``game``.
 
     A :data:`SHARED` cell lives in the other suite's tree when both are run at their own budget
-    and view (the runs are then identical); at any other budget or view it is run in its own.
+    and view and the other suite runs ``game`` (the runs are then identical); otherwise it is
+    run in its own.
     """
     other = SHARED.get(suite, {}).get(method)
     if other and view == DEFAULT_VIEW:
-        (defaults, budget, *_), (other_defaults, other_budget, *_) = SUITES[suite], SUITES[other[0]]
-        if defaults is other_defaults and budget == other_budget == frames:
+        (defaults, budget, *_), (other_defaults, other_budget, other_games, _) = (
+            SUITES[suite],
+            SUITES[other[0]],
+        )
+        if defaults is other_defaults and budget == other_budget == frames and game in other_games:
             return other
     return suite, method
 
 
 def cell_dir(out: Path, suite: str, game: str, method: str, frames: int, view: int) -> Path:
     """``<out>/<suite>/<game>/<method>``, the directory of one cell's seeds."""
-    owner, label = home(suite, method, frames, view)
+    owner, label = home(suite, method, frames, view, game)
     return out / owner / game / label
 
 
@@ -160,7 +227,7 @@ def runs_of(suite: str, games, methods, seeds, frames: int, view: int) -> list[S
     for seed in seeds:
         for game in games:
             for m in methods:
-                owner, label = home(suite, m, frames, view)
+                owner, label = home(suite, m, frames, view, game)
                 extra = tuple((k, v) for k, v in overrides[m].items() if k != "algo")
                 runs.append(SweepRun(game, overrides[m]["algo"], seed, extra, label, owner))
     return runs
@@ -258,15 +325,93 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
         seeds_reach,
         {},
     )
-    homes = {m: home(suite, m, frames, view) for m in methods}
-    shared = [f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes.items() if o != suite]
+    homes = {(m, home(suite, m, frames, view, g)) for m in methods for g in games}
+    shared = sorted(f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes if o != suite)
     if shared:
         lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
+    if "dcrl" in methods and len(methods) > 1:
+        lines += ["", versus(suite, games, "dcrl", methods, out, frames, view).rstrip("\n")]
     table = "\n".join(lines) + "\n"
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(table)
     _plot(curves, games, methods, out / suite / "curves.png", suite)
     return table
+
+
+def bootstrap_interval(
+    values: list[float], resamples: int = 10_000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """The percentile bootstrap interval of the mean of ``values`` (resampled with replacement)."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, len(values), (resamples, len(values)))].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int):
+    """``{seed: summary}`` of one cell's finished runs."""
+    cell = cell_dir(out, suite, game, method, frames, view)
+    return {p.parent.name: json.loads(p.read_text()) for p in cell.glob("seed*/summary.json")}
+
+
+def versus(suite: str, games, target: str, methods, out: Path, frames: int, view: int) -> str:
+    """``target`` minus each other method, paired over (game, seed), with 95 % bootstrap intervals.
+
+    Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
+    last line counts the games (those every method ran) where ``target``'s mean training return
+    is the highest, within 0.01 of the highest (a tie), or lower.
+    """
+    runs = {(g, m): _returns(out, suite, g, m, frames, view) for g in games for m in methods}
+    lines = [
+        f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
+        "mean and 95 % bootstrap interval",
+        "",
+        "| baseline | pairs | games | training return difference | eval return difference |",
+        "|---|---|---|---|---|",
+    ]
+    for other in (m for m in methods if m != target):
+        diffs = {"train_return": [], "eval_return": []}
+        paired_games = set()
+        for game in games:
+            mine, theirs = runs[game, target], runs[game, other]
+            for seed in sorted(mine.keys() & theirs.keys()):
+                paired_games.add(game)
+                for key, values in diffs.items():
+                    values.append(mine[seed][key] - theirs[seed][key])
+        if not diffs["train_return"]:
+            continue
+        cells = []
+        for values in diffs.values():
+            clean = [v for v in values if not math.isnan(v)]
+            low, high = bootstrap_interval(clean)
+            cells.append(f"{statistics.fmean(clean):+.3f} [{low:+.3f}, {high:+.3f}]")
+        lines.append(
+            f"| `{other}` | {len(diffs['train_return'])} | {len(paired_games)} | "
+            + " | ".join(cells) + " |"
+        )  # fmt: skip
+    means = {
+        (g, m): statistics.fmean(r["train_return"] for r in runs[g, m].values())
+        for g in games
+        for m in methods
+        if runs[g, m]
+    }
+    common = [g for g in games if all((g, m) in means for m in methods)]
+    best = tied = 0
+    for game in common:
+        rival = max(means[game, m] for m in methods if m != target)
+        best += means[game, target] > rival + 0.01
+        tied += abs(means[game, target] - rival) <= 0.01
+    lines += [
+        "",
+        f"`{target}` has the highest mean training return in {best} of the {len(common)} games "
+        f"every method ran, ties with the best (within 0.01) in {tied}, and is below the best in "
+        f"{len(common) - best - tied}.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int) -> str:

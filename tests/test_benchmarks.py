@@ -119,11 +119,65 @@ def test_suite_reads_shared_cells_from_the_other_suite_only_at_its_budget(tmp_pa
 
 def test_suite_names_shared_runs_after_the_suite_they_run_in():
     suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
-    runs = suite["runs_of"]("ablation", ["G"], ["beta1-3", "orc_critic_only"], [4], 100_000, 3)
-    assert [r.name for r in runs] == ["ablation/G/beta1-3/seed4", "a2c/G/uaac/seed4"]
+    g = "MiniGrid-DoorKey-5x5-v0"
+    runs = suite["runs_of"]("ablation", [g], ["beta1-3", "orc_critic_only"], [4], 100_000, 3)
+    assert [r.name for r in runs] == [f"ablation/{g}/beta1-3/seed4", f"a2c/{g}/uaac/seed4"]
     assert runs[1].algo == "uaac" and runs[0].overrides == (("beta", 1 / 3),)
-    at_view_5 = suite["runs_of"]("ablation", ["G"], ["orc_critic_only"], [4], 100_000, 5)
-    assert [r.name for r in at_view_5] == ["ablation/G/orc_critic_only/seed4"]
+    at_view_5 = suite["runs_of"]("ablation", [g], ["orc_critic_only"], [4], 100_000, 5)
+    assert [r.name for r in at_view_5] == [f"ablation/{g}/orc_critic_only/seed4"]
+
+
+def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suites_games():
+    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    assert len(suite["GAMES_27"]) == len(set(suite["GAMES_27"])) == 27
+    shared, own = "MiniGrid-DoorKey-5x5-v0", "MiniGrid-Empty-8x8-v0"  # in paper_a2c / not
+    runs = suite["runs_of"]("paper_27", [shared, own], ["dcrl"], [1], 100_000, 3)
+    assert [r.name for r in runs] == [
+        f"paper_a2c/{shared}/dcrl/seed1",
+        f"paper_27/{own}/dcrl/seed1",
+    ]
+    image = ("observation_keys", "observation")
+    for name in ("paper_a2c", "paper_27", "paper_ablation", "paper_ppo"):
+        for r in suite["runs_of"](name, [shared], list(suite["SUITES"][name][3]), [0], 1, 3):
+            assert image in r.overrides, (name, r.name)
+    for r in suite["runs_of"]("a2c", [shared], ["dcrl", "dcrl_adaptive"], [0], 100_000, 3):
+        assert image not in r.overrides  # the other suites observe the heading too
+
+
+def test_bootstrap_interval_matches_the_normal_approximation_of_the_mean():
+    import numpy as np
+
+    bootstrap = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["bootstrap_interval"]
+    values = np.random.default_rng(1).normal(0.3, 2.0, 400)
+    low, high = bootstrap(list(values), resamples=20_000)
+    half = 1.96 * values.std(ddof=1) / np.sqrt(len(values))  # the CLT interval, ~0.196
+    assert abs(low - (values.mean() - half)) < 0.02 and abs(high - (values.mean() + half)) < 0.02
+    assert bootstrap([0.5] * 7) == (0.5, 0.5)  # no spread, no interval
+    assert all(np.isnan(bootstrap([0.5])))
+
+
+def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
+    versus = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["versus"]
+    a, b = "MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"
+    cells = {  # (game, method): {seed: training return}; eval = training - 0.1
+        (a, "dcrl"): {0: 0.9, 1: 0.8, 2: 0.7},
+        (a, "recurrent"): {0: 0.5, 1: 0.6},  # seed 2 unfinished: not paired
+        (b, "dcrl"): {0: 0.30, 1: 0.30},
+        (b, "recurrent"): {0: 0.305, 1: 0.30},
+    }
+    for (game, method), seeds in cells.items():
+        for seed, train in seeds.items():
+            _write_summary(tmp_path / "a2c" / game / method, seed, train, train - 0.1)
+    text = versus("a2c", [a, b], "dcrl", ["recurrent", "dcrl"], tmp_path, 100_000, 3)
+    row = next(line for line in text.splitlines() if line.startswith("| `recurrent` |"))
+    diffs = [0.4, 0.2, 0.0, -0.005]  # DoorKey seeds 0-1, LavaGap seeds 0-1
+    mean = sum(diffs) / 4
+    assert row.startswith(f"| `recurrent` | 4 | 2 | {mean:+.3f} [")
+    low, high = (float(x) for x in row.split(" | ")[3].split("[")[1].rstrip("]").split(", "))
+    assert min(diffs) <= low < mean < high <= max(diffs)
+    # DoorKey: 0.80 against 0.55, a win; LavaGap: 0.300 against 0.3025, a tie
+    assert "highest mean training return in 1 of the 2 games" in text
+    assert "ties with the best (within 0.01) in 1, and is below the best in 0" in text
 
 
 def test_curves_are_trailing_means_over_a_frame_window():
