@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import re
 import shutil
@@ -34,7 +33,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from torchrl_dcrl.training import a2c_defaults, ppo_defaults
+from torchrl_dcrl.training import a2c_defaults, ppo_defaults, read_summary
 from torchrl_dcrl.training.plotting import read_scalar
 from torchrl_dcrl.training.sweep import SweepRun, execute, run_sweep
 
@@ -260,7 +259,7 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
         for method in methods:
             cell = cell_dir(out, suite, game, method, frames, view)
             finished = sorted(cell.glob("seed*/summary.json"))
-            summaries = [json.loads(p.read_text()) for p in finished]
+            summaries = [read_summary(p) for p in finished]
             rows[game, method] = (
                 mean_se([s["train_return"] for s in summaries]),
                 mean_se([s["eval_return"] for s in summaries]),
@@ -355,7 +354,7 @@ def bootstrap_interval(
 def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int):
     """``{seed: summary}`` of one cell's finished runs."""
     cell = cell_dir(out, suite, game, method, frames, view)
-    return {p.parent.name: json.loads(p.read_text()) for p in cell.glob("seed*/summary.json")}
+    return {p.parent.name: read_summary(p) for p in cell.glob("seed*/summary.json")}
 
 
 def versus(suite: str, games, target: str, methods, out: Path, frames: int, view: int) -> str:
@@ -430,7 +429,7 @@ def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int)
         for path in sorted(dir_a.glob("seed*/summary.json")):
             other = dir_b / path.parent.name / "summary.json"
             if other.is_file():
-                sa, sb = json.loads(path.read_text()), json.loads(other.read_text())
+                sa, sb = read_summary(path), read_summary(other)
                 pairs.append((sa, sb))
         if not pairs:
             continue

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from torchrl_dcrl.training import read_summary
+
 ROOT = Path(__file__).parents[1]
 ENV = "MiniGrid-DoorKey-5x5-v0"
 
@@ -37,7 +39,7 @@ def ours(recipe: str, algo: str, frames: int, seed: int, *flags: str) -> dict:
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
-        summary = json.loads((Path(log_dir) / "summary.json").read_text())
+        summary = read_summary(log_dir)
     return {"fps": summary["fps"], "return": summary["train_return"], "wall": wall}
 
 

@@ -20,5 +20,11 @@ DEFAULTS = {
     "log_dir": "runs/a2c_dcrl",
 }
 
+EXAMPLES = """\
+  python recipes/a2c_dcrl.py                                  # the paper's A2C protocol
+  python recipes/a2c_dcrl.py --algo recurrent --observation-keys observation   # image only
+  python recipes/a2c_dcrl.py --resume runs/a2c_dcrl           # continue a stopped run
+"""
+
 if __name__ == "__main__":
-    sys.exit(main(DEFAULTS, prog="a2c_dcrl.py"))
+    sys.exit(main(DEFAULTS, prog="a2c_dcrl.py", examples=EXAMPLES))

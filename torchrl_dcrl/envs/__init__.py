@@ -1,5 +1,6 @@
 """Environments that hand the learner a privileged ``state`` next to the ``observation``."""
 
+from torchrl_dcrl.envs.checks import EnvError, check_env
 from torchrl_dcrl.envs.factory import make_env
 from torchrl_dcrl.envs.transforms import (
     STATE_KEY,
@@ -7,5 +8,15 @@ from torchrl_dcrl.envs.transforms import (
     RemovePrivilegedState,
     simulator_of,
 )
+from torchrl_dcrl.envs.vector import batched_privileged_env
 
-__all__ = ["STATE_KEY", "PrivilegedState", "RemovePrivilegedState", "make_env", "simulator_of"]
+__all__ = [
+    "STATE_KEY",
+    "EnvError",
+    "PrivilegedState",
+    "RemovePrivilegedState",
+    "batched_privileged_env",
+    "check_env",
+    "make_env",
+    "simulator_of",
+]

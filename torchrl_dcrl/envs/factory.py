@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+import importlib
 from typing import Any
 
 from torchrl.envs import TransformedEnv
@@ -38,12 +40,25 @@ def make_env(env_id: str, **kwargs: Any) -> TransformedEnv:
         >>> env.batch_size
         torch.Size([2])
     """
-    import importlib
-
     for prefix, (module, builder) in SUITES.items():
         if env_id.startswith(prefix):
             return getattr(importlib.import_module(module), builder)(env_id, **kwargs)
+    close = difflib.get_close_matches(env_id, _registered_ids(), n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(map(repr, close))}? " if close else ""
     raise ValueError(
-        f"unknown env id {env_id!r}: supported suites are {list(SUITES)} (id prefixes); "
-        "for another simulator, wrap it with torchrl_dcrl.envs.PrivilegedState (docs/envs.md)"
+        f"unknown env id {env_id!r}: {hint}the suites here are {list(SUITES)} (id prefixes); "
+        "to train on another simulator, pass a factory: train(config, env=...) "
+        "(docs/envs.md, 'Bring your own environment')"
     )
+
+
+def _registered_ids() -> list[str]:
+    """The ids of the suites that are installed (MiniWorld's are left out: it opens a display)."""
+    import gymnasium as gym
+
+    for module in ("minigrid", "popgym"):
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            pass
+    return [k for k in gym.registry if k.startswith(tuple(SUITES))]

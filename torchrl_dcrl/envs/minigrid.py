@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from torchrl.envs import TransformedEnv
 
+from torchrl_dcrl.envs.checks import unknown_id
 from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["MiniGridPrivileged", "code_space", "encode_full_grid", "make_minigrid_env"]
@@ -127,10 +128,12 @@ def make_minigrid_env(
         (torch.Size([2, 3, 3, 3]), torch.Size([2, 5, 5, 3]))
     """
     if MiniGridEnv is None:
-        raise ImportError("MiniGrid is not installed: pip install 'torchrl-dcrl[envs]'")
+        raise ImportError(
+            "MiniGrid is not installed: pip install -c constraints.txt -e '.[envs]' (README)"
+        )
     if env_id not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("MiniGrid-"))
-        raise ValueError(f"unknown MiniGrid id {env_id!r}; registered: {known}")
+        raise unknown_id("MiniGrid", env_id, known)
     if not isinstance(gym.make(env_id).unwrapped, MiniGridEnv):
         raise ValueError(f"{env_id!r} is not a MiniGrid env")
     if agent_view_size < 3 or agent_view_size % 2 == 0:

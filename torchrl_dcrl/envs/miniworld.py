@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torchrl.envs import TransformedEnv
 
+from torchrl_dcrl.envs.checks import unknown_id
 from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["MiniWorldPrivileged", "make_miniworld_env"]
@@ -30,7 +31,7 @@ def _import_miniworld():
         import pyglet
     except ImportError as err:
         raise ImportError(
-            "MiniWorld is not installed: pip install 'torchrl-dcrl[miniworld]'"
+            "MiniWorld is not installed: pip install -c constraints.txt -e '.[miniworld]' (README)"
         ) from err
     pyglet.options["headless"] = True  # must precede the first import of miniworld
     import miniworld  # noqa: F401  (registers the ids)
@@ -155,7 +156,7 @@ def make_miniworld_env(
     _import_miniworld()
     if env_id not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("MiniWorld-"))
-        raise ValueError(f"unknown MiniWorld id {env_id!r}; registered: {known}")
+        raise unknown_id("MiniWorld", env_id, known)
     if state not in ("vector", "top_view"):
         raise ValueError(f"state must be 'vector' or 'top_view', got {state!r}")
     make = partial(_make_single, env_id, state, max_entities)

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from torchrl.envs import TransformedEnv
 
+from torchrl_dcrl.envs.checks import unknown_id
 from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["PopgymPrivileged", "make_popgym_env"]
@@ -113,10 +114,12 @@ def make_popgym_env(
     try:
         import popgym  # noqa: F401  (registers the ids)
     except ImportError as err:
-        raise ImportError("POPGym is not installed: pip install 'torchrl-dcrl[popgym]'") from err
+        raise ImportError(
+            "POPGym is not installed: pip install -c constraints.txt -e '.[popgym]' (README)"
+        ) from err
     if env_id not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("popgym-"))
-        raise ValueError(f"unknown POPGym id {env_id!r}; registered: {known}")
+        raise unknown_id("POPGym", env_id, known)
     _make_single(env_id).close()  # fail here, naming the env, rather than in a vector worker
     make = partial(_make_single, env_id)
     return batched_privileged_env(make, num_envs, _MARKOV_STATE, seed=seed, device=device)

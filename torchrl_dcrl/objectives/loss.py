@@ -10,12 +10,12 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
-from torchrl.objectives.utils import distance_loss
+from torchrl.objectives.utils import ValueEstimators, distance_loss
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_dcrl.objectives.functional import check_unit_interval
 from torchrl_dcrl.objectives.schedules import BetaSchedule
-from torchrl_dcrl.objectives.value import CRITICS, DualGAE
+from torchrl_dcrl.objectives.value import CRITICS, DualGAE, recurrent_state_keys
 
 __all__ = ["DualCriticLoss"]
 
@@ -65,6 +65,9 @@ class DualCriticLoss(LossModule):
         loss_critic_type: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
         normalize_advantage: standardize the dual advantage over the batch.
         reduction: ``"mean"``, ``"sum"`` or ``"none"`` for the ``loss_*`` terms.
+        min_sequence_length: with recurrent networks, the shortest time dimension a batch may
+            have; a ``[N]`` batch of single frames, or a shorter one, raises (the LSTMs would
+            restart from their stored states at every frame). 1 allows one-step slices.
 
     Examples:
         >>> import torch
@@ -153,6 +156,7 @@ class DualCriticLoss(LossModule):
         loss_critic_type: str = "l2",
         normalize_advantage: bool = False,
         reduction: str = "mean",
+        min_sequence_length: int = 2,
     ) -> None:
         if actor_network is None or not hasattr(actor_network, "get_dist"):
             raise TypeError(
@@ -173,7 +177,10 @@ class DualCriticLoss(LossModule):
             check_unit_interval("beta", beta)
         if not clip_epsilon > 0:
             raise ValueError(f"clip_epsilon must be > 0, got {clip_epsilon}")
+        if min_sequence_length < 1:
+            raise ValueError(f"min_sequence_length must be >= 1, got {min_sequence_length}")
         super().__init__()
+        self.min_sequence_length = min_sequence_length
         self.actor_network = actor_network
         self.oracle_critic_network = oracle_critic_network
         self.standard_critic_network = standard_critic_network
@@ -225,7 +232,8 @@ class DualCriticLoss(LossModule):
         """Build the value estimator: a :class:`DualGAE` over this loss's critics by default.
 
         Args:
-            value_type: None or ``DualGAE`` to build one from ``hyperparams`` (defaults:
+            value_type: None, ``DualGAE`` or ``ValueEstimators.GAE`` (TorchRL's name, an alias
+                here) to build a DualGAE from ``hyperparams`` (defaults:
                 ``gamma=0.99, lmbda=0.95`` and the loss's ``beta`` and ``clip_beta``), or a
                 ready :class:`~torchrl.objectives.value.ValueEstimatorBase` instance.
             **hyperparams: passed to :class:`DualGAE`.
@@ -235,7 +243,7 @@ class DualCriticLoss(LossModule):
         """
         if isinstance(value_type, ValueEstimatorBase):
             self._value_estimator = value_type
-        elif value_type in (None, DualGAE):
+        elif value_type in (None, DualGAE, ValueEstimators.GAE):  # GAE: what a TorchRL user types
             hyperparams = {
                 "gamma": 0.99,
                 "lmbda": 0.95,
@@ -246,7 +254,8 @@ class DualCriticLoss(LossModule):
             self._value_estimator = DualGAE.for_loss(self, **hyperparams)
         else:
             raise ValueError(
-                f"DualCriticLoss supports DualGAE or an estimator instance, got {value_type!r}"
+                "DualCriticLoss supports DualGAE (or ValueEstimators.GAE, its alias) or an "
+                f"estimator instance, got {value_type!r}"
             )
         self.value_type = type(self._value_estimator)
         self._forward_value_estimator_keys()
@@ -281,6 +290,48 @@ class DualCriticLoss(LossModule):
         loss = self.critic_coeff * distance_loss(target, value, self.loss_critic_type)
         return loss, explained_variance(value.detach(), target)
 
+    def _check_sequences(self, tensordict: TensorDictBase) -> None:
+        """Recurrent networks need ``[B, T]`` sequences with every recurrent state recorded."""
+        networks = {"actor": self.actor_network}
+        networks.update({f"{c} critic": self.critic_network(c) for c in self.critics})
+        states = {name: recurrent_state_keys(net) for name, net in networks.items()}
+        recurrent = [name for name, keys in states.items() if keys]
+        if not recurrent:
+            return
+        shape = list(tensordict.batch_size)
+        if len(shape) < 2 or shape[-1] < self.min_sequence_length:
+            raise ValueError(
+                f"DualCriticLoss: batch_size {shape} is not [B, T] sequences of at least "
+                f"{self.min_sequence_length} steps, but the {', '.join(recurrent)} are recurrent: "
+                "on single frames each LSTM restarts from its stored state at every frame and "
+                "learns no memory. Take minibatches of whole slices (a TensorDictReplayBuffer "
+                "over batch.reshape(-1, T), as torchrl_dcrl.training.slice_buffer does), not "
+                "batch.reshape(-1)[idx]; min_sequence_length=1 allows one-step slices"
+            )
+        present = set(tensordict.keys(True))
+        if "is_init" not in present:
+            raise KeyError(
+                "DualCriticLoss: the batch has no 'is_init', which the recurrent networks reset "
+                "on: add torchrl.envs.InitTracker() to the env's transforms"
+            )
+        for name, keys in states.items():
+            missing = [k for k in keys if k not in present]
+            if not missing:
+                continue
+            if name == "actor":
+                fix = (
+                    "the env that collected it lacks the actor's TensorDictPrimer: "
+                    "env.append_transform(torchrl_dcrl.modules.recurrent_primers(actor)) (or "
+                    "Collector(..., auto_register_policy_transforms=True)); without it the actor "
+                    "acted with no memory"
+                )
+            else:
+                fix = (
+                    "record the critics' states on each collected batch with "
+                    "torchrl_dcrl.modules.RecordRecurrentStates(oracle_critic, standard_critic)"
+                )
+            raise KeyError(f"DualCriticLoss: the batch has no {missing} for the {name}; {fix}")
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Compute the loss terms and diagnostics on a ``[*B, T]`` batch.
 
@@ -293,6 +344,7 @@ class DualCriticLoss(LossModule):
             A TensorDict of scalars (with ``reduction="none"``, per-step loss terms).
         """
         keys = self.tensor_keys
+        self._check_sequences(tensordict)
         tensordict = tensordict.clone(False)
         if tensordict.get(keys.advantage, None) is None:
             self.value_estimator(tensordict)

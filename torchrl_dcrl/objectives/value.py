@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torchrl.modules import set_recurrent_mode
+from torchrl.modules import GRUModule, LSTMModule, set_recurrent_mode
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_dcrl.objectives.functional import (
@@ -20,7 +20,19 @@ from torchrl_dcrl.objectives.functional import (
 )
 from torchrl_dcrl.objectives.schedules import BetaSchedule
 
-__all__ = ["CRITICS", "DualGAE"]
+__all__ = ["CRITICS", "DualGAE", "recurrent_state_keys"]
+
+
+def recurrent_state_keys(network: TensorDictModuleBase | None) -> list[NestedKey]:
+    """The recurrent-state entries ``network`` reads (its LSTM/GRU modules' hidden states)."""
+    if network is None:
+        return []
+    keys = []
+    for module in network.modules():
+        if isinstance(module, (LSTMModule, GRUModule)):
+            keys += [k for k in module.in_keys[1:] if k != "is_init"]
+    return keys
+
 
 #: The two critic roles of DCRL. ``"oracle"`` is the critic that reads privileged inputs
 #: (``V(h, s)`` for DCRL/UAAC, ``V(s)`` for asymmetric AC); ``"standard"`` is the critic the
@@ -71,8 +83,10 @@ def critic_values(
     if missing:
         raise KeyError(
             f"the critic writing {value_key!r} reads {missing} which the input tensordict does "
-            "not hold; recurrent critics need their hidden state recorded at every step (run "
-            "them in the collector's policy)"
+            "not hold; recurrent critics need their hidden state recorded at every step: "
+            "record them with torchrl_dcrl.modules.RecordRecurrentStates(oracle_critic, "
+            "standard_critic) on each collected batch, or collect with "
+            "collector_policy(actor, oracle_critic, standard_critic)"
         )
     root = tensordict.select(*network.in_keys, strict=False)
     following = tensordict.get("next").select(*in_keys)
@@ -303,6 +317,14 @@ class DualGAE(ValueEstimatorBase):
             raise ValueError("DualGAE calls its networks with their own parameters: pass no params")
         if tensordict.batch_dims < 1:
             raise ValueError("DualGAE needs a tensordict with a time dimension, got batch_size []")
+        recurrent = [c for c in self.critics if recurrent_state_keys(self.network(c))]
+        if recurrent and tensordict.batch_dims < 2:
+            raise ValueError(
+                f"DualGAE: batch_size {list(tensordict.batch_size)} has one dimension, but the "
+                f"{' and '.join(recurrent)} critic(s) are recurrent: pass the collector's "
+                "[envs, T] batch (one env's trajectory: batch.unsqueeze(0)); a flattened batch "
+                "runs the advantages across the envs' boundaries"
+            )
         time_dim = self._get_time_dim(time_dim, tensordict)
         keys = self.tensor_keys
         reward = _get(tensordict, _next_key(keys.reward), "DualGAE")

@@ -11,8 +11,8 @@ from torchrl_dcrl.training.config import (
     parse_args,
     ppo_defaults,
 )
-from torchrl_dcrl.training.evaluation import evaluate
-from torchrl_dcrl.training.loop import main, train, update
+from torchrl_dcrl.training.evaluation import evaluate, load_trained_actor
+from torchrl_dcrl.training.loop import main, read_summary, train, update
 
 __all__ = [
     "ALGORITHMS",
@@ -24,9 +24,11 @@ __all__ = [
     "build_agent",
     "env_kwargs",
     "evaluate",
+    "load_trained_actor",
     "load_checkpoint",
     "main",
     "parse_args",
+    "read_summary",
     "ppo_defaults",
     "save_checkpoint",
     "train",

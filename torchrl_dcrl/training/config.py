@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import sys
+import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
@@ -198,30 +200,62 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
-def ppo_defaults() -> dict[str, Any]:
-    """rl-starter-files' PPO: 16 envs x 128 steps, 4 epochs, minibatch 256, Adam 1e-3."""
-    return {
-        "objective": "ppo",
-        "optimizer": "adam",
-        "lr": 1e-3,
-        "steps_per_env": 128,
-        "epochs": 4,
-        "minibatch_size": 256,
-        "lmbda": 0.95,
-    }
+def ppo_defaults(**overrides: Any) -> dict[str, Any]:
+    """rl-starter-files' PPO: 16 envs x 128 steps, 4 epochs, minibatch 256, Adam 1e-3.
+
+    Args:
+        **overrides: settings that replace or extend the defaults.
+
+    Examples:
+        >>> TrainConfig(**ppo_defaults(steps_per_env=32), env="MiniGrid-Empty-5x5-v0").steps_per_env
+        32
+    """
+    return _with(
+        {
+            "objective": "ppo",
+            "optimizer": "adam",
+            "lr": 1e-3,
+            "steps_per_env": 128,
+            "epochs": 4,
+            "minibatch_size": 256,
+            "lmbda": 0.95,
+        },
+        overrides,
+    )
 
 
-def a2c_defaults() -> dict[str, Any]:
-    """The DCRL authors' A2C: 16 envs x 8 steps, RMSprop 1e-3, lambda 1."""
-    return {
-        "objective": "a2c",
-        "optimizer": "rmsprop",
-        "lr": 1e-3,
-        "steps_per_env": 8,
-        "epochs": 1,
-        "lmbda": 1.0,
-        "sequence_length": 8,
-    }
+def a2c_defaults(**overrides: Any) -> dict[str, Any]:
+    """The DCRL authors' A2C: 16 envs x 8 steps, RMSprop 1e-3, lambda 1.
+
+    Args:
+        **overrides: settings that replace or extend the defaults.
+
+    Examples:
+        >>> TrainConfig(**a2c_defaults(lr=7e-4), env="MiniGrid-Empty-5x5-v0").lr
+        0.0007
+    """
+    return _with(
+        {
+            "objective": "a2c",
+            "optimizer": "rmsprop",
+            "lr": 1e-3,
+            "steps_per_env": 8,
+            "epochs": 1,
+            "lmbda": 1.0,
+            "sequence_length": 8,
+        },
+        overrides,
+    )
+
+
+def _with(defaults: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    names = {f.name for f in fields(TrainConfig)}
+    unknown = [k for k in overrides if k not in names]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], names, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else f"TrainConfig's fields: {sorted(names)}"
+        raise ConfigError(f"unknown setting {unknown[0]!r}: {hint}")
+    return {**defaults, **overrides}
 
 
 def env_kwargs(config: TrainConfig) -> dict[str, Any]:
@@ -235,7 +269,7 @@ def require_ray(what: str):
         import ray
     except ImportError as err:
         raise ConfigError(
-            f"{what} needs Ray: pip install 'torchrl-dcrl[distributed]' (or pip install ray)"
+            f"{what} needs Ray: pip install -c constraints.txt -e '.[distributed]' (README)"
         ) from err
     return ray
 
@@ -259,25 +293,61 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+#: ``--help``'s sections: every TrainConfig field in one of them (a test checks)
+FLAG_GROUPS = {
+    "method": ("algo", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
+               "guide_decay_fraction", "hidden_size", "grid_coding", "embedding_norm",
+               "observation_keys"),
+    "environment": ("env", "agent_view_size", "num_envs", "seed", "eval_episodes"),
+    "optimization": ("objective", "total_frames", "steps_per_env", "gamma", "lmbda", "lr",
+                     "optimizer", "optimizer_eps", "rmsprop_alpha", "max_grad_norm", "grad_clip",
+                     "entropy_coeff", "critic_coeff", "epochs", "minibatch_size",
+                     "sequence_length", "clip_epsilon", "normalize_advantage"),
+    "logging and checkpoints": ("log_dir", "logger", "checkpoint_every", "resume", "progress"),
+    "collection, threads and distribution": ("collector", "num_workers", "ray_address",
+                                              "threads", "device"),
+}  # fmt: skip
+
+DESCRIPTION = (
+    "Train the actor and critics of --algo on --env, evaluate the actor on envs that hold no "
+    "state, and write to --log-dir: metrics/ (CSV), checkpoint.pt, config.json, summary.json, "
+    "learning_curve.png and health.png. --resume DIR continues a stopped run."
+)
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults in every flag's help; the description and the examples as written."""
+
+
 def parse_args(
-    argv: list[str] | None = None, defaults: dict[str, Any] | None = None, prog: str | None = None
+    argv: list[str] | None = None,
+    defaults: dict[str, Any] | None = None,
+    prog: str | None = None,
+    examples: str = "",
 ) -> TrainConfig:
     """Build a validated :class:`TrainConfig` from the command line.
 
-    Every field is a ``--flag`` (``--total-frames``, ``--no-progress``...); ``defaults``
-    overrides the dataclass defaults. Bad values exit with status 2 and a one-line message.
+    Every field is a ``--flag`` (``--total-frames``, ``--no-progress``...), grouped in
+    ``--help`` by :data:`FLAG_GROUPS`; ``defaults`` overrides the dataclass defaults;
+    ``examples`` ends ``--help``. Bad values exit with status 2 and a one-line message.
     """
     defaults = {**(defaults or {})}
     parser = OneLineParser(
         prog=prog,
-        description=TrainConfig.__doc__,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        usage="%(prog)s [--flag value ...]  (every flag below; none is required)",
+        description=textwrap.fill(DESCRIPTION, 79),
+        epilog=f"examples:\n{examples}" if examples else None,
+        formatter_class=_HelpFormatter,
     )
+    groups = {
+        name: parser.add_argument_group(title) for title, names in FLAG_GROUPS.items()
+        for name in names
+    }  # fmt: skip
     for f in fields(TrainConfig):
         default = defaults.get(f.name, f.default)
         flag = f"--{_flag(f.name)}"
         if f.type in ("bool", bool):
-            parser.add_argument(
+            groups[f.name].add_argument(
                 flag,
                 default=default,
                 action=argparse.BooleanOptionalAction,
@@ -290,7 +360,7 @@ def parse_args(
             choices = [c.strip().strip("'\"") for c in str(f.type)[8:-1].split(",")]
         if f.name == "algo":
             choices = list(ALGORITHMS)
-        parser.add_argument(
+        groups[f.name].add_argument(
             flag, type=kind, default=default, choices=choices, help=f.metadata["help"]
         )
     args = parser.parse_args(argv)

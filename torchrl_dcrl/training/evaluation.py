@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
-from torchrl.envs import ExplorationType, set_exploration_type
+from torchrl.envs import Compose, EnvBase, ExplorationType, TransformedEnv, set_exploration_type
 
-from torchrl_dcrl.envs import RemovePrivilegedState, make_env
+from torchrl_dcrl.envs import STATE_KEY, RemovePrivilegedState, check_env, make_env
 from torchrl_dcrl.modules import recurrent_primers
 
 __all__ = ["deployment_env", "evaluate", "load_trained_actor"]
 
 
-def load_trained_actor(run_dir: str):
+def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
     """The actor of a run's checkpoint, ready to deploy: ``(actor, config, checkpoint)``.
 
     Oracle Guiding's keep-probability is set to 0, so the actor never reads the state.
+
+    Args:
+        run_dir: the run's log dir.
+        env: the factory the run was trained with (``train(config, env=...)``), whose specs
+            rebuild the networks; None for a suite's env id.
 
     Raises:
         CheckpointError: no readable checkpoint in ``run_dir``, or one that does not fit its
@@ -29,7 +35,14 @@ def load_trained_actor(run_dir: str):
 
     state = load_checkpoint(run_dir)
     config = TrainConfig(**state["config"])
-    agent = build_agent(config)
+    if env is None:
+        agent = build_agent(config)
+    else:
+        probe = env(num_envs=1, seed=config.seed)
+        try:
+            agent = build_agent(config, probe)
+        finally:
+            probe.close()
     try:
         agent.loss.load_state_dict(state["loss"])
     except RuntimeError as err:
@@ -41,23 +54,54 @@ def load_trained_actor(run_dir: str):
     return agent.actor.eval(), config, state
 
 
-def deployment_env(actor: torch.nn.Module, env_id: str, *, num_envs: int, seed: int, **env_kwargs):
-    """Envs as the deployed ``actor`` meets them: no ``state``, and the actor's recurrent states."""
-    env = make_env(env_id, num_envs=num_envs, seed=seed, **env_kwargs)
-    env.append_transform(RemovePrivilegedState())
-    env.append_transform(recurrent_primers(actor))
-    return env
+def deployment_env(
+    actor: torch.nn.Module,
+    env_id: str | None = None,
+    *,
+    num_envs: int,
+    seed: int,
+    env: EnvBase | Callable[..., EnvBase] | None = None,
+    **env_kwargs,
+) -> EnvBase:
+    """Envs as the deployed ``actor`` meets them: no ``state``, and the actor's recurrent states.
+
+    Args:
+        actor: the policy that will act.
+        env_id: a suite's id for :func:`~torchrl_dcrl.envs.make_env`, or None with ``env``.
+        num_envs: envs stepped in parallel (ignored for an env instance).
+        seed: the envs' seed (ignored for an env instance).
+        env: your own env instead: a factory called as ``env(num_envs=..., seed=...)``, or an
+            env instance (wrapped in new transforms; the instance itself is not changed).
+        **env_kwargs: passed to ``make_env``.
+
+    Raises:
+        TypeError: both or neither of ``env_id`` and ``env``; ``env`` is not a TorchRL env.
+        EnvError: the env lacks ``is_init``, ``episode_reward`` or ``step_count``.
+    """
+    if (env_id is None) == (env is None):
+        raise TypeError("deployment_env takes an env id or env=..., exactly one of them")
+    if env is None:
+        env = make_env(env_id, num_envs=num_envs, seed=seed, **env_kwargs)
+    elif not isinstance(env, EnvBase):
+        env = env(num_envs=num_envs, seed=seed)
+    check_env(env, needs_state=False, name="the evaluation env")
+    # a new TransformedEnv over the same base: an env instance passed in keeps its transforms
+    transforms = [RemovePrivilegedState()] if STATE_KEY in env.observation_spec.keys() else []
+    primers = recurrent_primers(actor)
+    transforms += [primers] if primers is not None else []
+    return TransformedEnv(env, Compose(*transforms), auto_unwrap=True)
 
 
 @torch.no_grad()
 def evaluate(
     actor: torch.nn.Module,
-    env_id: str,
+    env_id: str | None = None,
     *,
     episodes: int,
     num_envs: int = 16,
     seed: int = 0,
     deterministic: bool = False,
+    env: EnvBase | Callable[..., EnvBase] | None = None,
     **env_kwargs,
 ) -> dict[str, float]:
     """Run ``episodes`` episodes of ``actor`` on envs that hold no ``state``.
@@ -67,8 +111,27 @@ def evaluate(
     ``deterministic=True``). An episode is a success when its return is positive (MiniGrid's
     reward is positive exactly when the goal is reached).
 
+    Args:
+        actor: the trained actor.
+        env_id: a suite's id, or None with ``env``.
+        episodes: episodes to run.
+        num_envs: envs in parallel (at most ``episodes``).
+        seed: the envs' seed.
+        deterministic: act with the policy's mode instead of sampling.
+        env: your own env instead of ``env_id``: a factory called as
+            ``env(num_envs=..., seed=...)`` or an env instance (see :func:`deployment_env`).
+        **env_kwargs: passed to ``make_env`` with ``env_id``.
+
     Returns:
         ``{"eval_return", "eval_return_std", "eval_success_rate", "eval_length", "episodes"}``.
+
+    Examples:
+        >>> from torchrl_dcrl.envs import make_env
+        >>> from torchrl_dcrl.modules import make_actor, observation_keys
+        >>> probe = make_env("MiniGrid-Empty-5x5-v0", num_envs=1)
+        >>> actor = make_actor(probe.observation_spec, probe.action_spec, observation_keys(probe))
+        >>> evaluate(actor, "MiniGrid-Empty-5x5-v0", episodes=2)["episodes"]
+        2
     """
     if episodes <= 0:
         return {
@@ -78,7 +141,10 @@ def evaluate(
             "eval_length": math.nan,
             "episodes": 0,
         }
-    env = deployment_env(actor, env_id, num_envs=min(num_envs, episodes), seed=seed, **env_kwargs)
+    owned = not isinstance(env, EnvBase)  # an instance is the caller's, to close or reuse
+    env = deployment_env(
+        actor, env_id, num_envs=min(num_envs, episodes), seed=seed, env=env, **env_kwargs
+    )
     returns, lengths = [], []
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     td = env.reset()
@@ -89,7 +155,8 @@ def evaluate(
             done = out["next", "done"].squeeze(-1)
             returns += out["next", "episode_reward"][done].flatten().tolist()
             lengths += out["next", "step_count"][done].flatten().tolist()
-    env.close()
+    if owned:
+        env.close()
     returns, lengths = torch.tensor(returns[:episodes]), torch.tensor(lengths[:episodes])
     return {
         "eval_return": returns.mean().item(),

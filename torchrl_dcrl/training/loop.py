@@ -7,12 +7,14 @@ line of the recipes.
 
 from __future__ import annotations
 
+import copy
 import json
+import math
 import random
 import sys
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -23,9 +25,10 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector, MultiCollector
 from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
-from torchrl_dcrl.envs import make_env
+from torchrl_dcrl.envs import check_env, make_env
 from torchrl_dcrl.modules import LinearDecay, recurrent_primers, set_keep_probability
 from torchrl_dcrl.training.agent import Agent, build_agent
 from torchrl_dcrl.training.checkpoint import (
@@ -52,7 +55,18 @@ from torchrl_dcrl.training.health import (
 )
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 
-__all__ = ["Run", "RunState", "main", "minibatches", "setup", "slice_buffer", "train", "update"]
+__all__ = [
+    "Run",
+    "RunState",
+    "env_factory",
+    "main",
+    "minibatches",
+    "read_summary",
+    "setup",
+    "slice_buffer",
+    "train",
+    "update",
+]
 
 #: Config fields that define the run; a resumed run must agree on them with its checkpoint.
 IDENTITY = (
@@ -79,10 +93,47 @@ IDENTITY = (
 METRICS = "metrics"  # the CSV logger's experiment name: <log_dir>/metrics/scalars/*.csv
 
 
-def _make_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
-    env = make_env(
-        config.env, num_envs=num_envs, seed=seed, device=config.device, **env_kwargs(config)
-    )
+#: ``factory(num_envs=..., seed=...)`` -> a batched TorchRL env with ``observation``/``state``.
+EnvFactory = Callable[..., EnvBase]
+
+
+def _suite_env(env_id: str, device: str, kwargs: dict[str, Any], *, num_envs: int, seed: int):
+    return make_env(env_id, num_envs=num_envs, seed=seed, device=device, **kwargs)
+
+
+def _user_env(factory: EnvFactory, needs_state: bool, *, num_envs: int, seed: int) -> EnvBase:
+    name = getattr(factory, "__name__", type(factory).__name__)
+    env = factory(num_envs=num_envs, seed=seed)
+    return check_env(
+        env, needs_state=needs_state, num_envs=num_envs,
+        name=f"the env of {name}(num_envs={num_envs}, seed={seed})",
+    )  # fmt: skip
+
+
+def env_factory(config: TrainConfig, env: EnvFactory | None = None) -> EnvFactory:
+    """How the loop builds its envs: from ``config.env`` by id, or from the user's factory.
+
+    The loop builds envs for the collector (one per worker), for the final evaluation and
+    again on resume, each with its own seed and size, so it takes a factory, called as
+    ``env(num_envs=..., seed=...)``; every env it returns is checked with
+    :func:`~torchrl_dcrl.envs.check_env`.
+
+    Raises:
+        TypeError: ``env`` is an env instance, or not callable.
+    """
+    if env is None:
+        return partial(_suite_env, config.env, config.device, env_kwargs(config))
+    if isinstance(env, EnvBase) or not callable(env):
+        raise TypeError(
+            f"env must be a factory, got a {type(env).__name__}: the loop builds its envs "
+            "itself (collection, evaluation, resume), so pass "
+            "env=lambda num_envs, seed: make_my_env(num_envs, seed) (docs/envs.md)"
+        )
+    return partial(_user_env, env, needs_state=config.algo != "recurrent")
+
+
+def _make_env(factory: EnvFactory, num_envs: int, seed: int, policy=None):
+    env = factory(num_envs=num_envs, seed=seed)
     if policy is not None:
         env.append_transform(recurrent_primers(policy))
     return env
@@ -94,17 +145,17 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _make_process_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
+def _make_process_env(factory: EnvFactory, num_envs: int, seed: int, policy=None):
     """:func:`_make_env` run inside a collector process, which steps with one torch thread.
 
     The policy acts on batches of a few envs, where more threads only add synchronization;
     the learner keeps the other core(s).
     """
     torch.set_num_threads(1)
-    return _make_env(config, num_envs, seed, policy)
+    return _make_env(factory, num_envs, seed, policy)
 
 
-def _make_worker_env(config: TrainConfig, num_envs: int, seed: int, policy=None):
+def _make_worker_env(factory: EnvFactory, num_envs: int, seed: int, policy=None):
     """:func:`_make_env` run inside a Ray worker, which first seeds the worker's own RNGs.
 
     A Ray collector seeds its envs only; the policy samples its actions from the worker
@@ -112,7 +163,7 @@ def _make_worker_env(config: TrainConfig, num_envs: int, seed: int, policy=None)
     (TorchRL's ``MultiCollector`` seeds its worker processes itself.)
     """
     _seed_everything(seed)
-    return _make_env(config, num_envs, seed, policy)
+    return _make_env(factory, num_envs, seed, policy)
 
 
 def _optimizer(config: TrainConfig, params) -> torch.optim.Optimizer:
@@ -145,12 +196,19 @@ def _logger(config: TrainConfig, log_dir: Path):
         ) from err
 
 
-def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
+def _collector(
+    config: TrainConfig,
+    agent: Agent,
+    total_frames: int,
+    seed: int,
+    factory: EnvFactory | None = None,
+):
+    factory = factory or env_factory(config)
     workers = 1 if config.collector == "async" else config.num_workers
     per_worker = config.num_envs // workers
     maker = {"ray": _make_worker_env, "single": _make_env}.get(config.collector, _make_process_env)
     makers = [
-        partial(maker, config, per_worker, seed + 1000 * w, agent.policy) for w in range(workers)
+        partial(maker, factory, per_worker, seed + 1000 * w, agent.policy) for w in range(workers)
     ]
     if config.collector == "ray":
         from torchrl.collectors.distributed import RayCollector
@@ -181,7 +239,7 @@ def _collector(config: TrainConfig, agent: Agent, total_frames: int, seed: int):
             weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
         )
     else:
-        env = _make_env(config, config.num_envs, seed, agent.policy)
+        env = _make_env(factory, config.num_envs, seed, agent.policy)
         collector = Collector(
             env, agent.policy, frames_per_batch=config.frames_per_batch, total_frames=total_frames
         )
@@ -360,6 +418,7 @@ class Run:
     logger: Any
     state: RunState
     returns_seen: MonteCarloReturns
+    make_env: EnvFactory
     alarm: SaturationAlarm = field(default_factory=SaturationAlarm)
     health: dict[str, list[float]] = field(default_factory=dict)
     progress: Any = None
@@ -389,20 +448,34 @@ def _load_state(agent: Agent, optimizer, state: dict[str, Any]) -> None:
     random.setstate(state["rng"]["python"])
 
 
-def setup(config: TrainConfig) -> Run:
+def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     """Everything before the first frame: config, seeds, networks, optimizer, resume state.
+
+    Args:
+        config: the run's settings.
+        env: a factory of the user's envs (:func:`env_factory`) instead of ``config.env``'s
+            suite; ``config.env`` then only names the run (default: ``custom:<factory name>``).
 
     Raises:
         ConfigError, CheckpointError, ValueError, KeyError, ImportError: bad input, named.
+        EnvError: the user's env lacks something the loop reads (the message says what).
     """
     stored: dict[str, Any] = {}
+    if env is not None and not config.env:
+        config = copy.copy(config)  # the caller's config stays as it was
+        config.env = f"custom:{getattr(env, '__name__', type(env).__name__)}"
     if config.resume:
         config, stored = _resume_config(config)
     config.validate()
+    factory = env_factory(config, env)
     if config.threads:
         torch.set_num_threads(config.threads)
     _seed_everything(config.seed)
-    agent = build_agent(config)
+    probe = factory(num_envs=1, seed=config.seed)
+    try:
+        agent = build_agent(config, probe)
+    finally:
+        probe.close()
     agent.loss.to(config.device)
     optimizer = _optimizer(config, agent.loss.parameters())
     if stored:
@@ -418,7 +491,7 @@ def setup(config: TrainConfig) -> Run:
     (log_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     return Run(
         config, agent, optimizer, log_dir, _logger(config, log_dir), state,
-        returns_seen=MonteCarloReturns(config.gamma),
+        returns_seen=MonteCarloReturns(config.gamma), make_env=factory,
     )  # fmt: skip
 
 
@@ -432,7 +505,9 @@ def collect(run: Run) -> Iterator[TensorDictBase]:
     agent = run.agent
     if agent.guided:
         set_keep_probability(agent.actor, run.guide_schedule(run.state.frames))
-    collector = _collector(run.config, agent, run.remaining_frames, run.state.env_seed)
+    collector = _collector(
+        run.config, agent, run.remaining_frames, run.state.env_seed, run.make_env
+    )
     agent.memory.reset()  # the reseeded envs start new episodes
     run.returns_seen.reset()
     try:
@@ -512,7 +587,9 @@ def checkpoint(run: Run) -> None:
     )
 
 
-def train(config: TrainConfig, *, _prepared: Run | None = None) -> dict[str, Any]:
+def train(
+    config: TrainConfig, env: EnvFactory | None = None, *, _prepared: Run | None = None
+) -> dict[str, Any]:
     """Train, checkpoint, evaluate without the state, and write ``summary.json``.
 
     The loop is torch-ac's two verbs over one :class:`Run`: :func:`collect` a batch (critics'
@@ -522,12 +599,16 @@ def train(config: TrainConfig, *, _prepared: Run | None = None) -> dict[str, Any
 
     Args:
         config: the run's settings (``config.resume`` continues a killed run).
+        env: your own envs instead of ``config.env``'s suite: a factory called as
+            ``env(num_envs=..., seed=...)`` that returns a batched TorchRL env with the policy's
+            observations, ``state`` (unless ``algo="recurrent"``), ``is_init``, ``step_count``
+            and ``episode_reward`` (docs/envs.md, "Bring your own environment").
 
     Returns:
         The summary: ``frames``, ``wall_s``, ``fps``, ``train_return`` (mean of the last 100
         training episodes), ``eval_return``, ``eval_success_rate``, ``health``, ``config``.
     """
-    run = _prepared or setup(config)
+    run = _prepared or setup(config, env)
     config, state = run.config, run.state
     if run.remaining_frames > 0:
         run.progress = _progress(config, state.frames)
@@ -558,11 +639,10 @@ def finish(run: Run) -> dict[str, Any]:
     eval_start = time.perf_counter()
     results = evaluate(
         agent.actor,
-        config.env,
+        env=run.make_env,
         episodes=config.eval_episodes,
         num_envs=config.num_envs,
         seed=config.seed + 10_000,
-        **env_kwargs(config),
     )
     for key in ("eval_return", "eval_success_rate"):
         run.logger.log_scalar(f"eval/{key.removeprefix('eval_')}", results[key], step=state.frames)
@@ -579,13 +659,51 @@ def finish(run: Run) -> dict[str, Any]:
         "health": _health_summary(run.health, run.alarm),
         "config": config.to_dict(),
     }
-    (run.log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (run.log_dir / "summary.json").write_text(json.dumps(_json_ready(summary), indent=2) + "\n")
     title = f"{config.algo} on {config.env}"
     scalars = run.log_dir / METRICS / "scalars"
     curve = plot_learning_curve(scalars, run.log_dir / "learning_curve.png", title)
     summary["learning_curve"] = str(curve) if curve else None
     diagnostics = plot_health(scalars, run.log_dir / "health.png", title)
     summary["health_plot"] = str(diagnostics) if diagnostics else None
+    return summary
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with every NaN or infinite float as None: summary.json stays valid JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    return value
+
+
+#: summary.json's numbers that are NaN when unknown (no episode ended, no evaluation)
+SUMMARY_NUMBERS = (
+    "wall_s", "fps", "train_return", "train_length", "eval_return", "eval_return_std",
+    "eval_success_rate", "eval_length", "eval_s",
+)  # fmt: skip
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """A run's summary.json (or its log dir's), with the numbers written as ``null`` as NaN.
+
+    Examples:
+        >>> import json, math, tempfile
+        >>> d = tempfile.mkdtemp()
+        >>> _ = (Path(d) / "summary.json").write_text(json.dumps({"train_return": None}))
+        >>> math.isnan(read_summary(d)["train_return"])
+        True
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "summary.json"
+    summary = json.loads(path.read_text())
+    for key in SUMMARY_NUMBERS:
+        if key in summary and summary[key] is None:
+            summary[key] = math.nan
     return summary
 
 
@@ -625,9 +743,14 @@ def _progress(config: TrainConfig, frames: int):
     )
 
 
-def main(defaults: dict[str, Any], argv: list[str] | None = None, prog: str | None = None) -> int:
+def main(
+    defaults: dict[str, Any],
+    argv: list[str] | None = None,
+    prog: str | None = None,
+    examples: str = "",
+) -> int:
     """Command line of the recipes: parse, train, print the summary; bad input is one line."""
-    config = parse_args(argv, defaults, prog=prog)
+    config = parse_args(argv, defaults, prog=prog, examples=examples)
     try:
         run = setup(config)
     except (ConfigError, CheckpointError, ValueError, KeyError, ImportError) as err:
@@ -635,12 +758,19 @@ def main(defaults: dict[str, Any], argv: list[str] | None = None, prog: str | No
         print(f"{prog or 'train'}: error: {message}", file=sys.stderr)
         return 2
     summary = train(run.config, _prepared=run)
+    trained = summary["train_return"]
+    trained = "no episode ended" if math.isnan(trained) else f"train return {trained:.3f}"
+    evaluated = (
+        f"eval without state: return {summary['eval_return']:.3f}, success "
+        f"{summary['eval_success_rate']:.0%} over {summary['episodes']} episodes"
+        if summary["episodes"]
+        else "not evaluated (--eval-episodes 0)"
+    )
     print(
         f"{run.config.algo} on {run.config.env}: {summary['frames']} frames in "
-        f"{summary['wall_s']:.0f} s ({summary['fps']:.0f} fps); train return "
-        f"{summary['train_return']:.3f}; eval without state: return "
-        f"{summary['eval_return']:.3f}, success {summary['eval_success_rate']:.0%} "
-        f"over {summary['episodes']} episodes"
+        f"{summary['wall_s']:.0f} s ({summary['fps']:.0f} fps); {trained}; {evaluated}"
     )
-    print(f"logs, checkpoint, summary.json and learning_curve.png in {run.log_dir}")
+    written = ["metrics/", "checkpoint.pt", "summary.json"]
+    written += [Path(summary[k]).name for k in ("learning_curve", "health_plot") if summary[k]]
+    print(f"written to {run.log_dir}: {', '.join(written)}")
     return 0

@@ -241,6 +241,8 @@ def run_sweep(
     Raises:
         ConfigError: a run's config is invalid (named), or Ray is missing.
     """
+    from torchrl_dcrl.training.loop import read_summary
+
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
     table_dir = Path(table_dir) if table_dir is not None else out
@@ -249,7 +251,7 @@ def run_sweep(
     for run, config in configs.items():
         summary_path = Path(config.log_dir) / "summary.json"
         if summary_path.is_file():
-            summary = json.loads(summary_path.read_text())
+            summary = read_summary(summary_path)
             rows[run] = _row(run, config, "finished", 0, summary)
         else:
             rows[run] = _row(run, config, "pending", 0)
