@@ -21,14 +21,23 @@ class CheckpointError(RuntimeError):
 def save_checkpoint(log_dir: str | Path, state: dict[str, Any]) -> Path:
     """Write ``state`` to ``log_dir/checkpoint.pt`` atomically (a temp file, then a rename).
 
-    A kill at any moment leaves either the previous checkpoint or the new one, never half.
+    A kill at any moment leaves either the previous checkpoint or the new one, never half. A
+    failed write (a full disk) removes the partial temp file and raises
+    :class:`CheckpointError`; the previous checkpoint stays whole and loadable.
     """
+    from torchrl_dcrl import __version__
+
     path = Path(log_dir) / CHECKPOINT
     tmp = path.with_suffix(".pt.tmp")
-    torch.save({"format": FORMAT, **state}, tmp)
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        torch.save({"format": FORMAT, "package_version": __version__, **state}, tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        kept = "the previous checkpoint is kept" if path.is_file() else "no checkpoint was kept"
+        raise CheckpointError(f"could not write {path} ({err.strerror or err}); {kept}") from err
     return path
 
 
@@ -41,8 +50,13 @@ def load_checkpoint(log_dir: str | Path) -> dict[str, Any]:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # torch raises several types for a damaged file
         raise CheckpointError(f"{path} is corrupted or not a checkpoint ({err})") from err
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a torchrl-dcrl checkpoint (format {FORMAT})")
+    if not isinstance(state, dict) or "format" not in state:
+        raise CheckpointError(f"{path} is not a torchrl-dcrl checkpoint")
+    if state["format"] != FORMAT:
+        raise CheckpointError(
+            f"{path} has checkpoint format {state['format']} (torchrl-dcrl "
+            f"{state.get('package_version', 'before 0.1.0')}); this version reads format {FORMAT}"
+        )
     return state
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "HeadSaturation",
     "MonteCarloReturns",
     "SaturationAlarm",
+    "EntropyAlarm",
     "clip_grad_norms",
     "loss_networks",
     "network_parameters",
@@ -183,6 +184,48 @@ class SaturationAlarm:
                 )
         self.warnings += new
         return new
+
+
+class EntropyAlarm:
+    """Says once when the policy's entropy stays near 0 for ``patience`` updates in a row.
+
+    A policy whose entropy collapsed acts deterministically and stops exploring: with a sane
+    learning rate that happens, if at all, near the end of training; long before it, the run
+    has usually diverged (``--lr 1000``).
+
+    Args:
+        actions: the number of discrete actions (the entropy's maximum is ``log(actions)``),
+            or None to compare the entropy itself with ``share``.
+        share: the entropy, as a share of its maximum, below which it counts as collapsed.
+        patience: updates in a row below it before the warning.
+
+    Examples:
+        >>> alarm = EntropyAlarm(actions=7, patience=2)
+        >>> alarm.update(0.001, updates=1, frames=128, total_frames=1000)
+        []
+        >>> alarm.update(0.001, updates=2, frames=256, total_frames=1000)[0][:52]
+        "the policy's entropy has been below 1% of its maximu"
+    """
+
+    def __init__(self, actions: int | None = None, share: float = 0.01, patience: int = 10):
+        self.floor = share * (math.log(actions) if actions and actions > 1 else 1.0)
+        self.share, self.patience = share, patience
+        self.streak = 0
+        self.warnings: list[str] = []
+
+    def update(self, entropy: float, updates: int, frames: int, total_frames: int) -> list[str]:
+        """Feed one update's mean entropy; return the warning raised by it, if any."""
+        self.streak = self.streak + 1 if entropy < self.floor else 0
+        if self.streak != self.patience:
+            return []
+        line = (
+            f"the policy's entropy has been below {self.share:.0%} of its maximum for "
+            f"{self.patience} updates (update {updates}, {frames} of {total_frames} frames, "
+            f"entropy {entropy:.4f}): the policy has collapsed to a deterministic one, "
+            "usually a diverged run (check --lr, --max-grad-norm, --entropy-coeff)"
+        )
+        self.warnings.append(line)
+        return [line]
 
 
 class MonteCarloReturns:

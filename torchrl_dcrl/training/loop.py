@@ -8,10 +8,16 @@ line of the recipes.
 from __future__ import annotations
 
 import copy
+import errno
 import json
 import math
+import os
 import random
+import re
+import signal
 import sys
+import tempfile
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -32,6 +38,7 @@ from torchrl_dcrl.envs import check_env, make_env
 from torchrl_dcrl.modules import LinearDecay, recurrent_primers, set_keep_probability
 from torchrl_dcrl.training.agent import Agent, build_agent
 from torchrl_dcrl.training.checkpoint import (
+    CHECKPOINT,
     CheckpointError,
     load_checkpoint,
     save_checkpoint,
@@ -46,6 +53,7 @@ from torchrl_dcrl.training.config import (
 )
 from torchrl_dcrl.training.evaluation import evaluate
 from torchrl_dcrl.training.health import (
+    EntropyAlarm,
     HeadSaturation,
     MonteCarloReturns,
     SaturationAlarm,
@@ -56,8 +64,13 @@ from torchrl_dcrl.training.health import (
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 
 __all__ = [
+    "CollectionError",
+    "Interrupted",
+    "NonFiniteError",
     "Run",
+    "RunStopped",
     "RunState",
+    "check_log_dir",
     "env_factory",
     "main",
     "minibatches",
@@ -321,10 +334,19 @@ def update(
     with saturation:
         for minibatch in minibatches(batch, config, buffer):
             out = loss(minibatch)
-            total = sum(v for k, v in out.items() if k.startswith("loss_"))
+            terms = {k: v for k, v in out.items() if k.startswith("loss_")}
+            total = sum(terms.values())
+            if not torch.isfinite(total):
+                bad = [
+                    f"{k} = {float(v.detach())}" for k, v in terms.items() if not torch.isfinite(v)
+                ]
+                raise NonFiniteError(f"non-finite loss term {', '.join(bad)}")
             optimizer.zero_grad(set_to_none=True)
             total.backward()
             norms = clip_grad_norms(groups, config.max_grad_norm, per_network=per_network)
+            bad = [name for name, n in norms.items() if name != "total" and not math.isfinite(n)]
+            if bad:
+                raise NonFiniteError(f"non-finite gradient of the {', '.join(bad)} network")
             optimizer.step()
             metrics = {key: value.item() for key, value in out.items()}
             metrics["grad_norm"] = norms.pop("total")
@@ -332,6 +354,9 @@ def update(
             for key, value in metrics.items():
                 sums[key] = sums.get(key, 0.0) + value
             count += 1
+    for name, params in groups.items():
+        if not all(bool(torch.isfinite(p).all()) for p in params):
+            raise NonFiniteError(f"non-finite parameters in the {name} network after the steps")
     means = {key: value / count for key, value in sums.items()}
     means.update({f"saturation_{k}": v for k, v in saturation.fractions().items()})
     return means
@@ -420,6 +445,7 @@ class Run:
     returns_seen: MonteCarloReturns
     make_env: EnvFactory
     alarm: SaturationAlarm = field(default_factory=SaturationAlarm)
+    entropy_alarm: EntropyAlarm = field(default_factory=EntropyAlarm)
     health: dict[str, list[float]] = field(default_factory=dict)
     progress: Any = None
     buffer: TensorDictReplayBuffer | None = None
@@ -437,7 +463,79 @@ class Run:
         return LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
 
 
+def _network_mismatch(expected: dict[str, torch.Tensor], stored: dict[str, Any]) -> str:
+    """What differs between the agent's parameters and a checkpoint's, in a few words."""
+    missing = sorted(set(expected) - set(stored))
+    unexpected = sorted(set(stored) - set(expected))
+    shapes = [
+        f"{k} {tuple(stored[k].shape)} here {tuple(v.shape)}"
+        for k, v in expected.items()
+        if k in stored and hasattr(stored[k], "shape") and stored[k].shape != v.shape
+    ]
+    parts = []
+    for label, items in (("missing", missing), ("unexpected", unexpected), ("shapes", shapes)):
+        if items:
+            more = f" and {len(items) - 3} more" if len(items) > 3 else ""
+            parts.append(f"{label}: {', '.join(items[:3])}{more}")
+    return "; ".join(parts)
+
+
+class RunStopped(RuntimeError):
+    """The run stopped before its budget; the message says why and what was kept."""
+
+    exit_code = 1
+
+
+class Interrupted(RunStopped):
+    """SIGTERM or SIGINT: the run checkpointed after its current update and stopped."""
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.exit_code = 128 + signum  # the shell's convention: 143 for SIGTERM, 130 for SIGINT
+
+
+class NonFiniteError(RunStopped):
+    """A NaN or infinite loss term, gradient or parameter; no checkpoint holds it."""
+
+
+class CollectionError(RunStopped):
+    """An env (or a collector worker) raised while collecting."""
+
+
+def check_log_dir(path: Path) -> None:
+    """Create ``path`` and write a probe file in it, or raise a one-line :class:`ConfigError`.
+
+    Raises:
+        ConfigError: ``path`` cannot be created, is not a directory, is not writable or is on a
+            full disk (named, with the reason).
+    """
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-") as probe:
+            probe.write(b"\0" * 4096)
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as err:
+        reason = {
+            errno.ENOSPC: "the disk is full",
+            errno.EEXIST: "it exists and is not a directory",
+            errno.ENOENT: "it cannot be created (no such file or directory)",
+            errno.ENOTDIR: "a part of it is not a directory",
+            errno.EACCES: "not writable (permission denied)",
+            errno.EROFS: "on a read-only file system",
+        }.get(err.errno, err.strerror or str(err))
+        raise ConfigError(f"--log-dir {path}: {reason}") from err
+
+
 def _load_state(agent: Agent, optimizer, state: dict[str, Any]) -> None:
+    from torchrl_dcrl import __version__
+
+    differs = _network_mismatch(agent.loss.state_dict(), state.get("loss", {}))
+    if differs:
+        raise CheckpointError(
+            f"the checkpoint's networks differ from this agent's ({differs}); it was written by "
+            f"torchrl-dcrl {state.get('package_version', 'before 0.1.0')}, this is {__version__}"
+        )
     try:
         agent.loss.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
@@ -467,6 +565,7 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     if config.resume:
         config, stored = _resume_config(config)
     config.validate()
+    check_log_dir(Path(config.log_dir))  # before any env or network is built
     factory = env_factory(config, env)
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -474,6 +573,7 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     probe = factory(num_envs=1, seed=config.seed)
     try:
         agent = build_agent(config, probe)
+        actions = getattr(getattr(probe.action_spec, "space", None), "n", None)
     finally:
         probe.close()
     agent.loss.to(config.device)
@@ -492,6 +592,7 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     return Run(
         config, agent, optimizer, log_dir, _logger(config, log_dir), state,
         returns_seen=MonteCarloReturns(config.gamma), make_env=factory,
+        entropy_alarm=EntropyAlarm(actions),
     )  # fmt: skip
 
 
@@ -513,6 +614,7 @@ def collect(run: Run) -> Iterator[TensorDictBase]:
     try:
         for batch in collector:
             yield agent.memory(_as_sequences(batch))
+            _check_workers(collector)  # a dead worker would leave the weight update waiting
             collector.update_policy_weights_()  # after the update the caller made on it
     finally:
         collector.shutdown()
@@ -527,7 +629,14 @@ def learn(run: Run, batch: TensorDictBase) -> dict[str, float]:
         estimator.set_frames(state.frames)  # what a beta schedule reads
     if run.buffer is None and run.config.objective == "ppo":
         run.buffer = slice_buffer(run.config)
-    metrics = update(agent, run.optimizer, batch, run.config, run.buffer)
+    try:
+        metrics = update(agent, run.optimizer, batch, run.config, run.buffer)
+    except NonFiniteError as err:
+        raise NonFiniteError(
+            f"update {state.updates + 1} (frames {state.frames - batch.numel()}-{state.frames}): "
+            f"{err}; stopped without a "
+            f"checkpoint of it; {_kept(run)}"
+        ) from None
     state.updates += 1
     if agent.guided:
         metrics["keep_probability"] = run.guide_schedule(state.frames)
@@ -548,7 +657,13 @@ def watch_health(run: Run, batch: TensorDictBase, metrics: dict[str, float]) -> 
     saturation = {
         k.removeprefix("saturation_"): v for k, v in metrics.items() if k.startswith("saturation_")
     }
-    for line in run.alarm.update(saturation, run.state.updates):
+    lines = run.alarm.update(saturation, run.state.updates)
+    if "entropy" in metrics:
+        state = run.state
+        lines += run.entropy_alarm.update(
+            metrics["entropy"], state.updates, state.frames, run.config.total_frames
+        )
+    for line in lines:
         _warn(f"warning: {line}", run.progress)
 
 
@@ -614,21 +729,102 @@ def train(
         run.progress = _progress(config, state.frames)
         start = time.perf_counter()
         try:
-            for batch in collect(run):
-                returns, lengths = state.episodes_ended(batch)
-                metrics = learn(run, batch)
-                watch_health(run, batch, metrics)
-                now = time.perf_counter()
-                state.wall_s, start = state.wall_s + now - start, now
-                log(run, batch, metrics, returns, lengths)
-                if state.updates % config.checkpoint_every == 0:
-                    checkpoint(run)
-                    start += time.perf_counter() - now  # checkpoints are not training time
+            with _StopOnSignal() as stop:
+                for batch in _collected(run):
+                    returns, lengths = state.episodes_ended(batch)
+                    metrics = learn(run, batch)
+                    watch_health(run, batch, metrics)
+                    now = time.perf_counter()
+                    state.wall_s, start = state.wall_s + now - start, now
+                    log(run, batch, metrics, returns, lengths)
+                    if state.updates % config.checkpoint_every == 0 or stop.signum:
+                        checkpoint(run)
+                        start += time.perf_counter() - now  # checkpoints are not training time
+                    if stop.signum:
+                        name = signal.Signals(stop.signum).name
+                        raise Interrupted(
+                            f"{name}: stopped after update {state.updates} ({state.frames} "
+                            f"frames), checkpoint written; continue with --resume {run.log_dir}",
+                            stop.signum,
+                        )
         finally:
             if run.progress is not None:
                 run.progress.close()
+            _flush(run.logger)
         checkpoint(run)
     return finish(run)
+
+
+class _StopOnSignal:
+    """Within it, SIGTERM and SIGINT only set ``signum``: the loop stops at the update's end.
+
+    A second signal of either kind restores Python's default behaviour first, so it stops the
+    process at once. Outside the main thread (where signals cannot be handled) it does nothing.
+    """
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame) -> None:
+        self.signum = signum
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def __enter__(self) -> _StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _check_workers(collector) -> None:
+    """Raise if a worker process of a ``MultiCollector`` has died."""
+    for i, process in enumerate(getattr(collector, "procs", None) or []):
+        if not process.is_alive():
+            raise RuntimeError(f"collector worker {i} died (exit code {process.exitcode})")
+
+
+def _collected(run: Run) -> Iterator[TensorDictBase]:
+    """:func:`collect`, with an env's or a worker's exception turned into one named error."""
+    batches = collect(run)
+    while True:
+        try:
+            batch = next(batches)
+        except StopIteration:
+            return
+        except Exception as err:
+            state = run.state
+            if re.search(r"\b(nan|inf)\b", str(err)):  # the actor's outputs overflowed
+                largest = max(float(p.detach().abs().max()) for p in run.agent.actor.parameters())
+                raise NonFiniteError(
+                    f"after update {state.updates} ({state.frames} frames) the actor's action "
+                    f"probabilities are not finite ({err}); its largest parameter is "
+                    f"{largest:.3g}: the run diverged (check --lr, --max-grad-norm); {_kept(run)}"
+                ) from err
+            raise CollectionError(
+                f"collecting from {run.config.env} failed after {state.frames} frames "
+                f"({state.updates} updates): {type(err).__name__}: {err}; {_kept(run)}"
+            ) from err
+        yield batch
+
+
+def _kept(run: Run) -> str:
+    """What a stopped run leaves to resume from."""
+    if (run.log_dir / CHECKPOINT).is_file():
+        return f"the last checkpoint is kept (--resume {run.log_dir})"
+    return "no checkpoint had been written yet"
+
+
+def _flush(logger) -> None:
+    """Write out what the logger buffers (TensorBoard's writer; the CSV one flushes each row)."""
+    writer = getattr(logger, "experiment", None)
+    if callable(getattr(writer, "flush", None)):
+        writer.flush()
 
 
 def finish(run: Run) -> dict[str, Any]:
@@ -656,7 +852,7 @@ def finish(run: Run) -> dict[str, Any]:
         "train_length": float(np.mean(lengths)) if lengths else float("nan"),
         **results,
         "eval_s": time.perf_counter() - eval_start,
-        "health": _health_summary(run.health, run.alarm),
+        "health": _health_summary(run.health, run.alarm, run.entropy_alarm),
         "config": config.to_dict(),
     }
     (run.log_dir / "summary.json").write_text(json.dumps(_json_ready(summary), indent=2) + "\n")
@@ -711,14 +907,18 @@ def read_summary(path: str | Path) -> dict[str, Any]:
 HEALTH_METRICS = ("grad_norm", "saturation_", "mc_explained_variance_", "entropy")
 
 
-def _health_summary(health: dict[str, list[float]], alarm: SaturationAlarm) -> dict[str, Any]:
+def _health_summary(
+    health: dict[str, list[float]], alarm: SaturationAlarm, entropy: EntropyAlarm
+) -> dict[str, Any]:
     """Per health metric of this training segment: its mean, and its mean over the last 10 %."""
     out: dict[str, Any] = {}
     for key, values in sorted(health.items()):
         tail = values[-max(1, len(values) // 10) :]
         out[key] = {"mean": float(np.mean(values)), "final": float(np.mean(tail))}
     out["longest_saturated_streak"] = dict(alarm.longest)
-    out["warnings"] = list(alarm.warnings)
+    out["warnings"] = list(alarm.warnings) + list(entropy.warnings)
+    # degenerate: the policy collapsed, or a head stayed saturated (docs/training.md)
+    out["degenerate"] = bool(out["warnings"])
     return out
 
 
@@ -757,7 +957,11 @@ def main(
         message = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"{prog or 'train'}: error: {message}", file=sys.stderr)
         return 2
-    summary = train(run.config, _prepared=run)
+    try:
+        summary = train(run.config, _prepared=run)
+    except (RunStopped, CheckpointError) as err:
+        print(f"{prog or 'train'}: {err}", file=sys.stderr)
+        return getattr(err, "exit_code", 1)
     trained = summary["train_return"]
     trained = "no episode ended" if math.isnan(trained) else f"train return {trained:.3f}"
     evaluated = (
