@@ -252,3 +252,20 @@ def test_a_checkpoint_of_another_format_or_other_networks_is_one_line_naming_the
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "networks differ" in err and key in err and "(3, 3)" in err
     assert "written by torchrl-dcrl 9.9" in err
+
+
+def test_a_second_signal_stops_at_once(tmp_path):
+    log_dir = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "recipes" / "a2c_dcrl.py"),
+           *_a2c_argv(log_dir, 400 * FRAMES_PER_UPDATE)]  # fmt: skip
+    process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not _rows(log_dir) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    process.send_signal(signal.SIGTERM)
+    for line in process.stderr:  # the run says it got the first one
+        if line.startswith("SIGTERM: stopping after the current update"):
+            break
+    process.send_signal(signal.SIGTERM)  # the first restored the default handler
+    process.communicate(timeout=60)
+    assert process.returncode == -signal.SIGTERM  # killed by it, no checkpoint step

@@ -770,6 +770,9 @@ class _StopOnSignal:
         self.signum = signum
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
+        name = signal.Signals(signum).name
+        sys.stderr.write(f"{name}: stopping after the current update (again: stop at once)\n")
+        sys.stderr.flush()
 
     def __enter__(self) -> _StopOnSignal:
         if threading.current_thread() is threading.main_thread():
