@@ -123,6 +123,24 @@ SUITES = {
         ["MiniGrid-DoorKey-6x6-v0", "MiniGrid-KeyCorridorS3R1-v0"],
         image_only(ABLATIONS),
     ),
+    # the one-change check of the post-fix result: the same runs as paper_a2c's on two games,
+    # with the networks of before the input fix (raw codes, no LayerNorm, one global clip)
+    "paper_authors_nets": (
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        {
+            name: {
+                **overrides,
+                "grid_coding": "raw",
+                "embedding_norm": "none",
+                "grad_clip": "global",
+            }
+            for name, overrides in image_only(
+                {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "dcrl")}
+            ).items()
+        },
+    ),
     "paper_ppo": (
         ppo_defaults,
         500_000,

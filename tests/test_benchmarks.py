@@ -137,7 +137,7 @@ def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suit
         f"paper_27/{own}/dcrl/seed1",
     ]
     image = ("observation_keys", "observation")
-    for name in ("paper_a2c", "paper_27", "paper_ablation", "paper_ppo"):
+    for name in ("paper_a2c", "paper_27", "paper_ablation", "paper_ppo", "paper_authors_nets"):
         for r in suite["runs_of"](name, [shared], list(suite["SUITES"][name][3]), [0], 1, 3):
             assert image in r.overrides, (name, r.name)
     for r in suite["runs_of"]("a2c", [shared], ["dcrl", "dcrl_adaptive"], [0], 100_000, 3):
