@@ -115,12 +115,14 @@ SUITES = {
         GAMES_27,
         image_only({a: {"algo": a} for a in ("recurrent", "aac", "uaac", "dcrl")}),
     ),
-    # two games of paper_a2c that the fixed-beta methods learn at 1e5 frames without all
-    # saturating (docs/results.md says how they were picked)
+    # two games of paper_a2c that the state-reading methods learn at 1e5 frames without all
+    # saturating: DoorKey-5x5 (returns 0.1-0.93 across methods and seeds) and LavaGapS5 (every
+    # method ends near 0.91 but learning speeds differ by 0.2); the other six are either solved
+    # by all early (Empty-Random-6x6) or by none (docs/results.md, paper_a2c)
     "paper_ablation": (
         a2c_defaults,
         100_000,
-        ["MiniGrid-DoorKey-6x6-v0", "MiniGrid-KeyCorridorS3R1-v0"],
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
         image_only(ABLATIONS),
     ),
     # the one-change check of the post-fix result: the same runs as paper_a2c's on two games,
