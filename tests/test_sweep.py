@@ -93,7 +93,7 @@ def test_checkpoint_returns_average_each_window(tmp_path):
 
 def test_without_ray_the_flags_say_what_to_install(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
-    with pytest.raises(ConfigError, match=r"pip install 'torchrl-dcrl\[distributed\]'"):
+    with pytest.raises(ConfigError, match=r"pip install -c constraints.txt -e '.\[distributed\]'"):
         TrainConfig(env=ENV, collector="ray").validate()
     from torchrl_dcrl.training.distributed import init_ray
 
