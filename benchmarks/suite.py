@@ -444,13 +444,9 @@ def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int)
     ]
     all_diffs = []
     for game in games:
-        pairs = []
-        dir_a, dir_b = (cell_dir(out, suite, game, m, frames, view) for m in (a, b))
-        for path in sorted(dir_a.glob("seed*/summary.json")):
-            other = dir_b / path.parent.name / "summary.json"
-            if other.is_file():
-                sa, sb = read_summary(path), read_summary(other)
-                pairs.append((sa, sb))
+        dir_b = cell_dir(out, suite, game, b, frames, view)
+        runs_a, runs_b = (_returns(out, suite, game, m, frames, view) for m in (a, b))
+        pairs = [(runs_a[seed], runs_b[seed]) for seed in sorted(runs_a.keys() & runs_b.keys())]
         if not pairs:
             continue
         train_a = mean_se([p[0]["train_return"] for p in pairs])

@@ -185,6 +185,10 @@ class DualCriticLoss(LossModule):
         self.oracle_critic_network = oracle_critic_network
         self.standard_critic_network = standard_critic_network
         self.critics = tuple(c for c in CRITICS if self.critic_network(c) is not None)
+        # what each recurrent network reads of its state (checked on every batch, found once)
+        networks = {"actor": actor_network}
+        networks.update({f"{c} critic": self.critic_network(c) for c in self.critics})
+        self._recurrent_states = {name: recurrent_state_keys(n) for name, n in networks.items()}
         self.objective = objective
         self.loss_critic_type = loss_critic_type
         self.normalize_advantage = normalize_advantage
@@ -292,9 +296,7 @@ class DualCriticLoss(LossModule):
 
     def _check_sequences(self, tensordict: TensorDictBase) -> None:
         """Recurrent networks need ``[B, T]`` sequences with every recurrent state recorded."""
-        networks = {"actor": self.actor_network}
-        networks.update({f"{c} critic": self.critic_network(c) for c in self.critics})
-        states = {name: recurrent_state_keys(net) for name, net in networks.items()}
+        states = self._recurrent_states
         recurrent = [name for name, keys in states.items() if keys]
         if not recurrent:
             return

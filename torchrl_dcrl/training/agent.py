@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -98,10 +99,11 @@ def beta_schedule(config: TrainConfig) -> BetaSchedule:
     return ConstantBeta(config.beta)
 
 
-def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
+def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | None = None) -> Agent:
     """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
 
-    Without ``env``, a one-env probe of ``config.env`` gives the specs and is closed again.
+    ``env`` may be an env, or a factory called as ``env(num_envs=1, seed=config.seed)``; without
+    it, ``config.env`` by id. A probe built here gives the specs and is closed again.
 
     Examples:
         >>> from torchrl_dcrl.envs import make_env
@@ -111,8 +113,11 @@ def build_agent(config: TrainConfig, env: EnvBase | None = None) -> Agent:
         >>> agent.loss.critics
         ('oracle',)
     """
-    if env is None:
-        probe = make_env(config.env, num_envs=1, seed=config.seed, **env_kwargs(config))
+    if not isinstance(env, EnvBase):
+        if env is None:
+            probe = make_env(config.env, num_envs=1, seed=config.seed, **env_kwargs(config))
+        else:
+            probe = env(num_envs=1, seed=config.seed)
         try:
             return build_agent(config, probe)
         finally:

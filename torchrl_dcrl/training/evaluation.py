@@ -35,14 +35,7 @@ def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
 
     state = load_checkpoint(run_dir)
     config = TrainConfig(**state["config"])
-    if env is None:
-        agent = build_agent(config)
-    else:
-        probe = env(num_envs=1, seed=config.seed)
-        try:
-            agent = build_agent(config, probe)
-        finally:
-            probe.close()
+    agent = build_agent(config, env)
     try:
         agent.loss.load_state_dict(state["loss"])
     except RuntimeError as err:

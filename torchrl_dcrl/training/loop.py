@@ -114,12 +114,15 @@ def _suite_env(env_id: str, device: str, kwargs: dict[str, Any], *, num_envs: in
     return make_env(env_id, num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
+def _factory_name(factory: EnvFactory) -> str:
+    return getattr(factory, "__name__", type(factory).__name__)
+
+
 def _user_env(factory: EnvFactory, needs_state: bool, *, num_envs: int, seed: int) -> EnvBase:
-    name = getattr(factory, "__name__", type(factory).__name__)
     env = factory(num_envs=num_envs, seed=seed)
     return check_env(
         env, needs_state=needs_state, num_envs=num_envs,
-        name=f"the env of {name}(num_envs={num_envs}, seed={seed})",
+        name=f"the env of {_factory_name(factory)}(num_envs={num_envs}, seed={seed})",
     )  # fmt: skip
 
 
@@ -561,7 +564,7 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     stored: dict[str, Any] = {}
     if env is not None and not config.env:
         config = copy.copy(config)  # the caller's config stays as it was
-        config.env = f"custom:{getattr(env, '__name__', type(env).__name__)}"
+        config.env = f"custom:{_factory_name(env)}"
     if config.resume:
         config, stored = _resume_config(config)
     config.validate()
@@ -570,12 +573,8 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     if config.threads:
         torch.set_num_threads(config.threads)
     _seed_everything(config.seed)
-    probe = factory(num_envs=1, seed=config.seed)
-    try:
-        agent = build_agent(config, probe)
-        actions = getattr(getattr(probe.action_spec, "space", None), "n", None)
-    finally:
-        probe.close()
+    agent = build_agent(config, factory)
+    actions = getattr(agent.actor.spec["action"].space, "n", None)  # the entropy's maximum
     agent.loss.to(config.device)
     optimizer = _optimizer(config, agent.loss.parameters())
     if stored:
