@@ -29,18 +29,23 @@ ROOT = Path(__file__).parents[1]
 ENV = "MiniGrid-DoorKey-5x5-v0"
 
 
-def ours(recipe: str, algo: str, frames: int, seed: int, *flags: str) -> dict:
+def recipe_fps(recipe: str, *flags: str) -> dict:
+    """One recipe run in its own process: training frames/s, train return, whole-process seconds."""
     with tempfile.TemporaryDirectory() as log_dir:
-        extra = ["--sequence-length", "4"] if recipe == "ppo_dcrl" else []
-        cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--algo", algo, "--env", ENV,
-               "--agent-view-size", "7", "--num-envs", "16", "--total-frames", str(frames),
-               "--eval-episodes", "0", "--no-progress", "--seed", str(seed), "--log-dir", log_dir,
-               *extra, *flags]  # fmt: skip
+        cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--eval-episodes", "0",
+               "--no-progress", "--log-dir", log_dir, *flags]  # fmt: skip
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
         summary = read_summary(log_dir)
     return {"fps": summary["fps"], "return": summary["train_return"], "wall": wall}
+
+
+def ours(recipe: str, algo: str, frames: int, seed: int, *flags: str) -> dict:
+    extra = ["--sequence-length", "4"] if recipe == "ppo_dcrl" else []
+    return recipe_fps(recipe, "--algo", algo, "--env", ENV, "--agent-view-size", "7",
+                      "--num-envs", "16", "--total-frames", str(frames), "--seed", str(seed),
+                      *extra, *flags)  # fmt: skip
 
 
 def peer(script: str, frames: int, seed: int, *args: str) -> dict:

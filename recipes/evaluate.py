@@ -3,9 +3,10 @@
     python recipes/evaluate.py runs/ppo_dcrl --episodes 100 [--deterministic] [--gif ep.gif]
 
 Loads the run's checkpoint, plays ``--episodes`` episodes on envs that hold no ``state`` (so a
-policy that read it would fail), and prints the mean and std of the return and the success
-rate. ``--gif`` also saves one episode as an animated GIF (MiniGrid: the full grid with the
-agent's view highlighted; MiniWorld: the agent's first-person view).
+policy that read it would fail), and prints the mean and std of the return, the success rate
+and how often the policy took each action. ``--gif`` also saves one episode as an animated GIF
+(MiniGrid: the full grid with the agent's view highlighted; MiniWorld: the agent's first-person
+view).
 """
 
 import sys
@@ -26,6 +27,16 @@ def _frame(env, config):
     if config.env.startswith("MiniWorld-"):
         return sim.render_obs()
     raise ValueError(f"--gif: no images to draw for {config.env}")
+
+
+def action_text(freq: list[float], env_id: str) -> str:
+    """``"left 49%, right 51%, forward 0%"``: MiniGrid's actions by name, others by index."""
+    names = [str(i) for i in range(len(freq))]
+    if env_id.startswith("MiniGrid-"):
+        from minigrid.core.actions import Actions
+
+        names = [Actions(i).name for i in range(len(freq))]
+    return ", ".join(f"{name} {f:.0%}" for name, f in zip(names, freq, strict=True))
 
 
 @torch.no_grad()
@@ -77,6 +88,8 @@ def main(argv=None) -> int:
         f"{results['eval_return']:.3f} +- {results['eval_return_std']:.3f}, "
         f"{success_text(results['eval_success_rate'])}, length {results['eval_length']:.1f}"
     )
+    if "eval_action_freq" in results:
+        print("actions taken: " + action_text(results["eval_action_freq"], config.env))
     if args.gif:
         try:
             n = save_gif(actor, config, args.gif, args.seed)

@@ -354,3 +354,33 @@ def test_miniworld_trains_with_the_top_view_at_the_configured_resolution(tmp_pat
     assert summary["frames"] == 128 and summary["config"]["miniworld_state"] == "top_view"
     _, stored, _ = load_trained_actor(tmp_path)
     assert stored.obs_size == "16x24" and stored.miniworld_state == "top_view"
+
+
+def test_evaluation_counts_the_actions_the_policy_takes():
+    from tensordict.nn import TensorDictModule
+    from torchrl.envs.utils import step_mdp
+
+    from torchrl_dcrl.envs import make_env
+
+    class Always(torch.nn.Module):
+        """Turns right (MiniGrid action 1) on even steps, steps forward (2) on odd ones."""
+
+        def forward(self, steps):
+            action = torch.where(steps % 2 == 0, 1, 2).squeeze(-1)
+            return torch.nn.functional.one_hot(action, 3)
+
+    actor = TensorDictModule(Always(), in_keys=["step_count"], out_keys=["action"])
+    env = "MiniGrid-Dynamic-Obstacles-5x5-v0"  # 3 actions: left, right, forward
+    result = evaluate(actor, env, episodes=3, num_envs=1, seed=0)
+    # the same episodes stepped by hand: every step's action, counted independently
+    replay = make_env(env, num_envs=1, seed=0)
+    td, taken, ended = replay.reset(), [], 0
+    while ended < 3:
+        td = actor(td)
+        taken.append(int(td["action"].argmax(-1)))
+        td = replay.step(td)
+        ended += int(td["next", "done"].item())
+        td = replay.reset() if td["next", "done"].item() else step_mdp(td)
+    expected = [taken.count(a) / len(taken) for a in range(3)]
+    assert result["eval_action_freq"] == pytest.approx(expected)
+    assert expected[0] == 0 and expected[1] > 0 and expected[2] > 0

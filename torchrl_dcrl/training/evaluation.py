@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Literal
 
 import torch
+from torchrl.data import Categorical, OneHot
 from torchrl.envs import Compose, EnvBase, ExplorationType, TransformedEnv, set_exploration_type
 
 from torchrl_dcrl.envs import (
@@ -104,7 +105,7 @@ def evaluate(
     env: EnvBase | Callable[..., EnvBase] | None = None,
     success_above: float | None | Literal["suite"] = "suite",
     **env_kwargs,
-) -> dict[str, float]:
+) -> dict[str, float | list[float]]:
     """Run ``episodes`` episodes of ``actor`` on envs that hold no ``state``.
 
     The envs get :class:`~torchrl_dcrl.envs.RemovePrivilegedState`, so the evaluation also
@@ -127,7 +128,10 @@ def evaluate(
         **env_kwargs: passed to ``make_env`` with ``env_id``.
 
     Returns:
-        ``{"eval_return", "eval_return_std", "eval_success_rate", "eval_length", "episodes"}``.
+        ``{"eval_return", "eval_return_std", "eval_success_rate", "eval_length", "episodes"}``,
+        and for a discrete action space ``"eval_action_freq"``: the fraction of the steps played
+        that took each action (a policy stuck on a few actions shows there; on
+        Dynamic-Obstacles the agents that never step forward turn in place).
 
     Examples:
         >>> from torchrl_dcrl.envs import make_env
@@ -144,17 +148,23 @@ def evaluate(
             "eval_success_rate": math.nan,
             "eval_length": math.nan,
             "episodes": 0,
-        }
+        }  # no eval_action_freq: no step was played
     owned = not isinstance(env, EnvBase)  # an instance is the caller's, to close or reuse
     env = deployment_env(
         actor, env_id, num_envs=min(num_envs, episodes), seed=seed, env=env, **env_kwargs
     )
     returns, lengths = [], []
+    spec = env.action_spec
+    counts = torch.zeros(spec.space.n) if isinstance(spec, (OneHot, Categorical)) else None
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     td = env.reset()
     with set_exploration_type(mode):
         while len(returns) < episodes:
             td = actor(td)
+            if counts is not None:
+                action = td[env.action_key]
+                action = action.argmax(-1) if isinstance(spec, OneHot) else action
+                counts += torch.bincount(action.flatten(), minlength=len(counts))
             out, td = env.step_and_maybe_reset(td)
             done = out["next", "done"].squeeze(-1)
             returns += out["next", "episode_reward"][done].flatten().tolist()
@@ -172,6 +182,7 @@ def evaluate(
         else (returns > success_above).float().mean().item(),
         "eval_length": lengths.float().mean().item(),
         "episodes": len(returns),
+        **({} if counts is None else {"eval_action_freq": (counts / counts.sum()).tolist()}),
     }
 
 
