@@ -109,6 +109,10 @@ MINIWORLD_CANDIDATES = [
 #: the bottleneck (a rough probe beside a running suite: WallGap's 4 envs stepped about 430
 #: frames/s at 60x80 and 680 at 30x40 with the top view; to be timed on a quiet machine)
 MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
+MINIWORLD_FRAMES = 300_000
+#: the miniworld suite's tasks: WallGap and, until ``miniworld_probe`` has chosen the three the
+#: recurrent baseline learns best, the first three candidates
+MINIWORLD_GAMES = MINIWORLD_CANDIDATES[:4]
 #: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
 #: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
 MMER_WINDOW = 65_536
@@ -193,9 +197,30 @@ SUITES = {
     ),
     "miniworld_probe": (
         ppo_defaults,
-        300_000,
+        MINIWORLD_FRAMES,
         MINIWORLD_CANDIDATES,
         {"recurrent": {"algo": "recurrent", **MINIWORLD_INPUT}},
+    ),
+    # issue 18 item 1: the oracle critic reads the overhead view (the paper's state)
+    "miniworld": (
+        ppo_defaults,
+        MINIWORLD_FRAMES,
+        MINIWORLD_GAMES,
+        {a: {"algo": a, **MINIWORLD_INPUT} for a in ("recurrent", "uaac", "dcrl")},
+    ),
+    # ... and on WallGap the agent's and objects' poses instead (the recurrent cell is the same
+    # run as miniworld's: it reads no state)
+    "miniworld_vector": (
+        ppo_defaults,
+        MINIWORLD_FRAMES,
+        ["MiniWorld-WallGap-v0"],
+        {
+            "recurrent": {"algo": "recurrent", **MINIWORLD_INPUT},
+            **{
+                f"{a}_vector": {"algo": a, **MINIWORLD_INPUT, "miniworld_state": "vector"}
+                for a in ("uaac", "dcrl")
+            },
+        },
     ),
     "a2c": (
         a2c_defaults,
@@ -240,6 +265,7 @@ SHARED = {
     "ablation": {m: ("a2c", o) for m, o in _ABLATION_SHARED.items()},
     "paper_ablation": {m: ("paper_a2c", o) for m, o in _ABLATION_SHARED.items()},
     "paper_27": {m: ("paper_a2c", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
+    "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
 }
 
 

@@ -166,6 +166,24 @@ def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suit
         assert image not in r.overrides  # the other suites observe the heading too
 
 
+def test_miniworld_suites_read_the_overhead_view_but_the_vector_cells_and_share_the_recurrent():
+    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    wallgap, frames = "MiniWorld-WallGap-v0", suite["MINIWORLD_FRAMES"]
+    assert wallgap in suite["MINIWORLD_GAMES"] and len(suite["MINIWORLD_GAMES"]) == 4
+    three = ["recurrent", "uaac", "dcrl"]
+    for r in suite["runs_of"]("miniworld", [wallgap], three, [0], frames, 3):
+        assert dict(r.overrides) == {"obs_size": "30x40", "miniworld_state": "top_view"}, r.name
+    methods = ["recurrent", "uaac_vector", "dcrl_vector"]
+    runs = suite["runs_of"]("miniworld_vector", [wallgap], methods, [2], frames, 3)
+    assert [r.name for r in runs] == [
+        f"miniworld/{wallgap}/recurrent/seed2",  # reads no state: the same run as miniworld's
+        f"miniworld_vector/{wallgap}/uaac_vector/seed2",
+        f"miniworld_vector/{wallgap}/dcrl_vector/seed2",
+    ]
+    assert [r.algo for r in runs] == ["recurrent", "uaac", "dcrl"]
+    assert [dict(r.overrides)["miniworld_state"] for r in runs] == ["top_view", "vector", "vector"]
+
+
 def test_bootstrap_interval_matches_the_normal_approximation_of_the_mean():
     import numpy as np
 
