@@ -155,8 +155,8 @@ SUITES = {
     ),
     # two games of paper_a2c that the state-reading methods learn at 1e5 frames without all
     # saturating: DoorKey-5x5 (returns 0.1-0.93 across methods and seeds) and LavaGapS5 (every
-    # method ends near 0.91 but learning speeds differ by 0.2); the other six are either solved
-    # by all early (Empty-Random-6x6) or by none (docs/results.md, paper_a2c)
+    # method ends near 0.91 but learning speeds differ by up to 0.12); the other six are
+    # either solved by all early (Empty-Random-6x6) or by none (docs/results.md, paper_a2c)
     "paper_ablation": (
         a2c_defaults,
         100_000,
@@ -267,6 +267,9 @@ SHARED = {
     "paper_27": {m: ("paper_a2c", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
 }
+#: the method each suite's paired table compares the others with (default: ``dcrl``); the
+#: ablations compare every variant with the paper's DCRL, beta 1/2
+TARGET = {"ablation": "beta1-2", "paper_ablation": "beta1-2"}
 
 
 #: what a record keeps of a run: all that :func:`report`, :func:`versus` and :func:`paired` read
@@ -483,8 +486,9 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
     shared = sorted(f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes if o != suite)
     if shared:
         lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
-    if "dcrl" in methods and len(methods) > 1:
-        lines += ["", versus(suite, games, "dcrl", methods, out, frames, view).rstrip("\n")]
+    target = TARGET.get(suite, "dcrl")
+    if target in methods and len(methods) > 1:
+        lines += ["", versus(suite, games, target, methods, out, frames, view).rstrip("\n")]
     table = "\n".join(lines) + "\n"
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(table)
@@ -507,28 +511,36 @@ def bootstrap_interval(
 
 
 def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int):
-    """``{seed: summary}`` of one cell's finished runs."""
+    """``{seed: summary}`` of one cell's finished runs, each with its learning ``"speed"``."""
     cell = cell_dir(out, suite, game, method, frames, view)
-    return {p.parent.name: read_summary(p) for p in cell.glob("seed*/summary.json")}
+    runs = {}
+    for path in cell.glob("seed*/summary.json"):
+        curve = read_scalar(path.parent / "metrics" / "scalars", "train/episode_return")
+        runs[path.parent.name] = {**read_summary(path), "speed": curve_mean(*curve, frames)}
+    return runs
 
 
 def versus(suite: str, games, target: str, methods, out: Path, frames: int, view: int) -> str:
     """``target`` minus each other method, paired over (game, seed), with 95 % bootstrap intervals.
 
     Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
-    last line counts the games (those every method ran) where ``target``'s mean training return
-    is the highest, within 0.01 of the highest (a tie), or lower.
+    differences are of the final training and eval returns and of the learning speed (the mean
+    height of the training curve, :func:`curve_mean`), which separates methods that all end at
+    the same return but get there at different speeds. The last line counts the games (those
+    every method ran) where ``target``'s mean training return is the highest, within 0.01 of
+    the highest (a tie), or lower.
     """
     runs = {(g, m): _returns(out, suite, g, m, frames, view) for g in games for m in methods}
     lines = [
         f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
         "mean and 95 % bootstrap interval",
         "",
-        "| baseline | pairs | games | training return difference | eval return difference |",
-        "|---|---|---|---|---|",
+        "| baseline | pairs | games | training return difference | eval return difference "
+        "| learning speed difference |",
+        "|---|---|---|---|---|---|",
     ]
     for other in (m for m in methods if m != target):
-        diffs = {"train_return": [], "eval_return": []}
+        diffs = {"train_return": [], "eval_return": [], "speed": []}
         paired_games = set()
         for game in games:
             mine, theirs = runs[game, target], runs[game, other]
@@ -541,6 +553,9 @@ def versus(suite: str, games, target: str, methods, out: Path, frames: int, view
         cells = []
         for values in diffs.values():
             clean = [v for v in values if not math.isnan(v)]
+            if not clean:  # e.g. runs without training curves
+                cells.append("-")
+                continue
             low, high = bootstrap_interval(clean)
             cells.append(f"{statistics.fmean(clean):+.3f} [{low:+.3f}, {high:+.3f}]")
         lines.append(

@@ -208,6 +208,11 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
     for (game, method), seeds in cells.items():
         for seed, train in seeds.items():
             _write_summary(tmp_path / "a2c" / game / method, seed, train, train - 0.1)
+            # a flat training curve at half the final return: its learning speed is that half
+            curve = tmp_path / "a2c" / game / method / f"seed{seed}" / "metrics" / "scalars"
+            (curve / "train").mkdir(parents=True)
+            rows = (f"{step},{train / 2}" for step in range(1000, 100_001, 1000))
+            (curve / "train" / "episode_return.csv").write_text("\n".join(rows) + "\n")
     text = versus("a2c", [a, b], "dcrl", ["recurrent", "dcrl"], tmp_path, 100_000, 3)
     row = next(line for line in text.splitlines() if line.startswith("| `recurrent` |"))
     diffs = [0.4, 0.2, 0.0, -0.005]  # DoorKey seeds 0-1, LavaGap seeds 0-1
@@ -215,6 +220,7 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
     assert row.startswith(f"| `recurrent` | 4 | 2 | {mean:+.3f} [")
     low, high = (float(x) for x in row.split(" | ")[3].split("[")[1].rstrip("]").split(", "))
     assert min(diffs) <= low < mean < high <= max(diffs)
+    assert row.split(" | ")[5].startswith(f"{mean / 2:+.3f} [")  # the learning speeds' difference
     # DoorKey: 0.80 against 0.55, a win; LavaGap: 0.300 against 0.3025, a tie
     assert "highest mean training return in 1 of the 2 games" in text
     assert "ties with the best (within 0.01) in 1, and is below the best in 0" in text
