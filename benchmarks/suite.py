@@ -400,13 +400,16 @@ def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads:
     return failures
 
 
-def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str:
-    """The suite's tables (written to ``<out>/<suite>/results.md``) and ``curves.png``."""
+def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=None) -> str:
+    """The suite's tables (written to ``<out>/<suite>/results.md``) and ``curves.png``.
+
+    Only the runs of ``seeds`` count if given (a shared cell may hold more seeds).
+    """
     rows, curves, speed, reach = {}, {}, {}, {}
     for game in games:
         for method in methods:
             cell = cell_dir(out, suite, game, method, frames, view)
-            finished = sorted(cell.glob("seed*/summary.json"))
+            finished = finished_runs(cell, seeds)
             summaries = [read_summary(p) for p in finished]
             rows[game, method] = (
                 mean_se([s["train_return"] for s in summaries]),
@@ -488,7 +491,8 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int) -> str
         lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
     target = TARGET.get(suite, "dcrl")
     if target in methods and len(methods) > 1:
-        lines += ["", versus(suite, games, target, methods, out, frames, view).rstrip("\n")]
+        paired_text = versus(suite, games, target, methods, out, frames, view, seeds)
+        lines += ["", paired_text.rstrip("\n")]
     table = "\n".join(lines) + "\n"
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(table)
@@ -510,17 +514,30 @@ def bootstrap_interval(
     return float(low), float(high)
 
 
-def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int):
+def finished_runs(cell: Path, seeds=None) -> list[Path]:
+    """The ``summary.json`` of each finished run in ``cell``, of ``seeds`` only if given.
+
+    A cell shared with another suite may hold more seeds than this report asks for.
+    """
+    paths = sorted(cell.glob("seed*/summary.json"))
+    if seeds is None:
+        return paths
+    return [p for p in paths if int(p.parent.name.removeprefix("seed")) in set(seeds)]
+
+
+def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int, seeds=None):
     """``{seed: summary}`` of one cell's finished runs, each with its learning ``"speed"``."""
     cell = cell_dir(out, suite, game, method, frames, view)
     runs = {}
-    for path in cell.glob("seed*/summary.json"):
+    for path in finished_runs(cell, seeds):
         curve = read_scalar(path.parent / "metrics" / "scalars", "train/episode_return")
         runs[path.parent.name] = {**read_summary(path), "speed": curve_mean(*curve, frames)}
     return runs
 
 
-def versus(suite: str, games, target: str, methods, out: Path, frames: int, view: int) -> str:
+def versus(
+    suite: str, games, target: str, methods, out: Path, frames: int, view: int, seeds=None
+) -> str:
     """``target`` minus each other method, paired over (game, seed), with 95 % bootstrap intervals.
 
     Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
@@ -530,7 +547,7 @@ def versus(suite: str, games, target: str, methods, out: Path, frames: int, view
     every method ran) where ``target``'s mean training return is the highest, within 0.01 of
     the highest (a tie), or lower.
     """
-    runs = {(g, m): _returns(out, suite, g, m, frames, view) for g in games for m in methods}
+    runs = {(g, m): _returns(out, suite, g, m, frames, view, seeds) for g in games for m in methods}
     lines = [
         f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
         "mean and 95 % bootstrap interval",
@@ -583,7 +600,7 @@ def versus(suite: str, games, target: str, methods, out: Path, frames: int, view
     return "\n".join(lines) + "\n"
 
 
-def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int) -> str:
+def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int, seeds=None) -> str:
     """``b - a`` per game over the seeds both finished (training and eval return), mean +- s.e."""
     lines = [
         f"### `{b}` - `{a}`, paired by seed (training / eval return), mean +- s.e.",
@@ -595,7 +612,7 @@ def paired(suite: str, games, a: str, b: str, out: Path, frames: int, view: int)
     all_diffs = []
     for game in games:
         dir_b = cell_dir(out, suite, game, b, frames, view)
-        runs_a, runs_b = (_returns(out, suite, game, m, frames, view) for m in (a, b))
+        runs_a, runs_b = (_returns(out, suite, game, m, frames, view, seeds) for m in (a, b))
         pairs = [(runs_a[seed], runs_b[seed]) for seed in sorted(runs_a.keys() & runs_b.keys())]
         if not pairs:
             continue
@@ -761,7 +778,11 @@ def main() -> None:
     parser.add_argument("--suite", choices=list(SUITES), default="a2c")
     parser.add_argument("--games", default="", help="comma-separated ids (default: the suite's)")
     parser.add_argument("--methods", default="", help="comma-separated (default: the suite's)")
-    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument(
+        "--seeds",
+        default="0,1,2",
+        help="the seeds to run and to report (a shared cell may hold more)",
+    )
     parser.add_argument("--frames", type=int, default=0, help="override the suite's budget")
     parser.add_argument("--agent-view-size", type=int, default=DEFAULT_VIEW)
     parser.add_argument("--out", default="runs/suites")
@@ -810,13 +831,13 @@ def main() -> None:
     finally:  # an interrupted suite keeps what finished too
         if records and (n := keep(out, records, args.suite, games, methods, frames, view)):
             print(f"kept {n} new runs in {records}")
-    table = report(args.suite, games, methods, out, frames, view)
+    table = report(args.suite, games, methods, out, frames, view, seeds)
     print(table)
     if args.doc:
         update_doc(Path(args.doc), args.suite, table, out / args.suite / "curves.png")
     if args.compare:
         a, b = args.compare.split(",")
-        print(paired(args.suite, games, a, b, out, frames, view))
+        print(paired(args.suite, games, a, b, out, frames, view, seeds))
     print(f"written: {out / args.suite / 'results.md'} and curves.png")
 
 

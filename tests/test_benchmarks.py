@@ -139,6 +139,20 @@ def test_suite_reads_shared_cells_from_the_other_suite_only_at_its_budget(tmp_pa
     assert "- / - (n=0)" in other and "a2c/dcrl" not in other
 
 
+def test_suite_reports_only_the_seeds_it_is_given(tmp_path):
+    game = "MiniGrid-DoorKey-5x5-v0"
+    for seed, train in enumerate([0.2, 0.4, 0.9]):  # seed 2 ran for another report only
+        _write_summary(tmp_path / "a2c" / game / "dcrl", seed, train, train)
+    common = ["--suite", "a2c", "--games", game, "--methods", "dcrl", "--report-only"]
+    for seeds, expected in (
+        ("0,1", "0.30 +- 0.10 / 0.30 +- 0.10 (n=2)"),
+        ("2", "0.90 / 0.90 (n=1)"),
+    ):
+        out = run("benchmarks/suite.py", *common, "--out", str(tmp_path), "--seeds", seeds)
+        row = next(line for line in out.splitlines() if line.startswith("| DoorKey-5x5-v0 |"))
+        assert row.split(" | ")[1].rstrip(" |") == expected, (seeds, row)
+
+
 def test_suite_names_shared_runs_after_the_suite_they_run_in():
     suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
     g = "MiniGrid-DoorKey-5x5-v0"
