@@ -105,11 +105,14 @@ MINIWORLD_CANDIDATES = [
     "MiniWorld-YMazeLeft-v0",
     "MiniWorld-FourRooms-v0",
 ]
-#: MiniWorld at this machine's scale: a quarter of MiniWorld's 60x80 pixels, as the renderer is
-#: the bottleneck (a rough probe beside a running suite: WallGap's 4 envs stepped about 430
-#: frames/s at 60x80 and 680 at 30x40 with the top view; to be timed on a quiet machine)
+#: MiniWorld at this machine's scale: a quarter of MiniWorld's 60x80 pixels. Measured on a quiet
+#: machine (benchmarks/miniworld_throughput.py, commit a6de583; WallGap, top view, PPO, 16 envs):
+#: one run on one thread trains at 160 (dcrl) to 214 (recurrent) frames/s, two side by side at
+#: 407-548 together, one run with two collector workers at 215-271: the suites run two at once
 MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
-MINIWORLD_FRAMES = 300_000
+#: issue 18's budget, about 6 core-hours for ~44 runs at ~480 frames/s on 2 cores: 120k frames
+#: each (about 9 min of wall time per pair of runs)
+MINIWORLD_FRAMES = 120_000
 #: the miniworld suite's tasks: WallGap and, until ``miniworld_probe`` has chosen the three the
 #: recurrent baseline learns best, the first three candidates
 MINIWORLD_GAMES = MINIWORLD_CANDIDATES[:4]
