@@ -106,7 +106,7 @@ MINIWORLD_CANDIDATES = [
     "MiniWorld-FourRooms-v0",
 ]
 #: MiniWorld at this machine's scale: a quarter of MiniWorld's 60x80 pixels. Measured on a quiet
-#: machine (benchmarks/miniworld_throughput.py, commit a6de583; WallGap, top view, PPO, 16 envs):
+#: machine (benchmarks/miniworld_throughput.py, commit 3c0246d; WallGap, top view, PPO, 16 envs):
 #: one run on one thread trains at 160 (dcrl) to 214 (recurrent) frames/s, two side by side at
 #: 407-548 together, one run with two collector workers at 215-271: the suites run two at once
 MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
@@ -525,7 +525,8 @@ def finished_runs(cell: Path, seeds=None) -> list[Path]:
     paths = sorted(cell.glob("seed*/summary.json"))
     if seeds is None:
         return paths
-    return [p for p in paths if int(p.parent.name.removeprefix("seed")) in set(seeds)]
+    wanted = set(seeds)
+    return [p for p in paths if int(p.parent.name.removeprefix("seed")) in wanted]
 
 
 def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int, seeds=None):
