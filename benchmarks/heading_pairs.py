@@ -1,10 +1,13 @@
-"""Image only against the heading observed: the same protocol's runs paired by seed.
+"""Image only against the heading observed: the same protocol's runs paired by game and seed.
 
-    python benchmarks/heading_pairs.py --image OUT/paper_a2c --heading OUT/recheck
+    python benchmarks/heading_pairs.py --image OUT/paper_a2c --heading OUT/a2c --seeds 0,1,2
 
-For each game and method both suites ran, the training return and the learning speed (mean
-height of the training curve over the 1e5-frame budget) of the seeds both finished, and per
-method the speed difference heading - image with a 95 % bootstrap interval over the pairs.
+``paper_a2c`` and ``a2c`` are the same A2C protocol (1e5 frames, 3x3 view, same games, methods
+and seeds) except that ``a2c``'s networks also read the agent's heading. For each method, over
+the (game, seed) pairs both suites finished: the mean training return of each, and the
+differences heading - image in training return and in learning speed (the mean height of the
+training curve over the budget) with a 95 % bootstrap interval over the pairs; then per game,
+each method's training return image -> heading.
 """
 
 from __future__ import annotations
@@ -13,22 +16,78 @@ import argparse
 import statistics
 from pathlib import Path
 
-from suite import bootstrap_interval, curve_mean
+from suite import A2C_GAMES, A2C_METHODS, bootstrap_interval, curve_mean, finished_runs
 
 from torchrl_dcrl.training import read_summary
 from torchrl_dcrl.training.plotting import read_scalar
 
-GAMES = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"]
-METHODS = ["recurrent", "aac", "uaac", "oracle_guiding", "dcrl"]
+
+def _run(run: Path, frames: int) -> tuple[float, float]:
+    """A finished run's (training return, learning speed)."""
+    curve = read_scalar(run / "metrics" / "scalars", "train/episode_return")
+    return read_summary(run)["train_return"], curve_mean(*curve, frames)
 
 
-def _runs(root: Path, seeds: list[str], frames: int) -> tuple[list[float], list[float]]:
-    returns, speeds = [], []
-    for seed in seeds:
-        returns.append(read_summary(root / seed)["train_return"])
-        curve = read_scalar(root / seed / "metrics" / "scalars", "train/episode_return")
-        speeds.append(curve_mean(*curve, frames))
-    return returns, speeds
+def pairs(image: Path, heading: Path, games, methods, frames: int, seeds=None) -> dict:
+    """``{(game, method): [((return, speed) image, (return, speed) heading), ...]}``.
+
+    One entry per seed that both ``image/<game>/<method>`` and ``heading/<game>/<method>``
+    finished (and that is in ``seeds`` if given), in seed order.
+    """
+    out = {}
+    for game in games:
+        for method in methods:
+            a = {p.parent.name: p.parent for p in finished_runs(image / game / method, seeds)}
+            b = {p.parent.name: p.parent for p in finished_runs(heading / game / method, seeds)}
+            both = sorted(set(a) & set(b), key=lambda name: int(name.removeprefix("seed")))
+            if both:
+                out[game, method] = [(_run(a[s], frames), _run(b[s], frames)) for s in both]
+    return out
+
+
+def _interval(values: list[float]) -> str:
+    low, high = bootstrap_interval(values)
+    return f"{statistics.fmean(values):+.3f} [{low:+.3f}, {high:+.3f}]"
+
+
+def tables(found: dict, games, methods) -> str:
+    """The per-method summary and the per-game table of :func:`pairs`' result, as markdown."""
+    lines = [
+        "| method | (game, seed) pairs | image only: return | heading: return "
+        "| return, heading - image | learning speed, heading - image |",
+        "|---|---|---|---|---|---|",
+    ]
+    for method in methods:
+        cells = [p for g in games for p in found.get((g, method), [])]
+        if not cells:
+            continue
+        image_r = [a[0] for a, _ in cells]
+        heading_r = [b[0] for _, b in cells]
+        lines.append(
+            f"| `{method}` | {len(cells)} | {statistics.fmean(image_r):.2f} | "
+            f"{statistics.fmean(heading_r):.2f} | "
+            f"{_interval([b - a for a, b in zip(image_r, heading_r, strict=True)])} | "
+            f"{_interval([b[1] - a[1] for a, b in cells])} |"
+        )
+    lines += [
+        "",
+        "Training return, image only -> heading observed, mean over the paired seeds:",
+        "",
+        "| game | " + " | ".join(f"`{m}`" for m in methods) + " |",
+        "|---|" + "---|" * len(methods),
+    ]
+    for game in games:
+        row = []
+        for method in methods:
+            cells = found.get((game, method))
+            row.append(
+                f"{statistics.fmean(a[0] for a, _ in cells):.2f} -> "
+                f"{statistics.fmean(b[0] for _, b in cells):.2f}"
+                if cells
+                else "-"
+            )
+        lines.append(f"| {game.removeprefix('MiniGrid-')} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -36,35 +95,24 @@ def main() -> None:
     parser.add_argument("--image", required=True, help="the image-only suite's directory")
     parser.add_argument("--heading", required=True, help="the heading-observed suite's directory")
     parser.add_argument("--frames", type=int, default=100_000)
+    parser.add_argument("--games", type=lambda s: s.split(","), default=A2C_GAMES)
+    parser.add_argument("--methods", type=lambda s: s.split(","), default=list(A2C_METHODS))
+    parser.add_argument(
+        "--seeds",
+        type=lambda s: [int(x) for x in s.split(",")],
+        default=None,
+        help="comma-separated seeds to pair (default: every seed both finished)",
+    )
     args = parser.parse_args()
-    diffs: dict[str, list[float]] = {m: [] for m in METHODS}
-    print("| game | method | seeds | image: return, speed | heading: return, speed |")
-    print("|---|---|---|---|---|")
-    for game in GAMES:
-        for method in METHODS:
-            image, heading = Path(args.image) / game / method, Path(args.heading) / game / method
-            seeds = sorted(
-                p.parent.name
-                for p in image.glob("seed*/summary.json")
-                if (heading / p.parent.name / "summary.json").is_file()
-            )
-            if not seeds:
-                continue
-            ra, sa = _runs(image, seeds, args.frames)
-            rb, sb = _runs(heading, seeds, args.frames)
-            diffs[method] += [b - a for a, b in zip(sa, sb, strict=True)]
-            print(
-                f"| {game.removeprefix('MiniGrid-')} | {method} | {len(seeds)} | "
-                f"{statistics.fmean(ra):.2f}, {statistics.fmean(sa):.2f} | "
-                f"{statistics.fmean(rb):.2f}, {statistics.fmean(sb):.2f} |"
-            )
-    for method, values in diffs.items():
-        if values:
-            low, high = bootstrap_interval(values)
-            print(
-                f"{method}: speed, heading - image, {len(values)} pairs: "
-                f"{statistics.fmean(values):+.3f} [{low:+.3f}, {high:+.3f}]"
-            )
+    for root in (args.image, args.heading):
+        if not Path(root).is_dir():
+            parser.error(f"no suite directory {root}")
+    found = pairs(
+        Path(args.image), Path(args.heading), args.games, args.methods, args.frames, args.seeds
+    )
+    if not found:
+        parser.error(f"no (game, method, seed) finished in both {args.image} and {args.heading}")
+    print(tables(found, args.games, args.methods))
 
 
 if __name__ == "__main__":

@@ -325,3 +325,36 @@ def test_report_averages_the_games_means_with_their_standard_error(tmp_path):
     assert row == "| **mean +- s.e. over the 3 games all ran (train)** | 0.42 +- 0.22 |"
     both = report("a2c", games, ["dcrl", "recurrent"], tmp_path, 100_000, 3)
     assert "| **mean +- s.e. over the 1 games all ran (train)** | 0.80 | 0.20 |" in both
+
+
+def test_heading_pairs_pairs_only_the_seeds_both_suites_finished(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        script = runpy.run_path(str(ROOT / "benchmarks" / "heading_pairs.py"))
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    game = "MiniGrid-DoorKey-5x5-v0"
+    runs = {  # suite: {seed: training return}; each curve is flat at half the return
+        "paper_a2c": {0: 0.2, 1: 0.0, 2: 0.4, 3: 0.6},  # seed 1: the heading suite lacks it
+        "a2c": {0: 0.9, 2: 0.5, 3: 0.6},
+    }
+    for suite, seeds in runs.items():
+        for seed, train in seeds.items():
+            cell = tmp_path / suite / game / "dcrl"
+            _write_summary(cell, seed, train, train)
+            (cell / f"seed{seed}" / "metrics" / "scalars" / "train").mkdir(parents=True)
+            rows = (f"{step},{train / 2}" for step in range(1000, 100_001, 1000))
+            (cell / f"seed{seed}" / "metrics/scalars/train/episode_return.csv").write_text(
+                "\n".join(rows) + "\n"
+            )
+    image, heading = tmp_path / "paper_a2c", tmp_path / "a2c"
+    found = script["pairs"](image, heading, [game], ["dcrl", "aac"], 100_000)
+    assert list(found) == [(game, "dcrl")]  # aac ran in neither
+    assert [(a[0], b[0]) for a, b in found[game, "dcrl"]] == [(0.2, 0.9), (0.4, 0.5), (0.6, 0.6)]
+    assert [b[1] - a[1] for a, b in found[game, "dcrl"]] == pytest.approx([0.35, 0.05, 0.0])
+    only = script["pairs"](image, heading, [game], ["dcrl"], 100_000, seeds=[2, 3])
+    assert [(a[0], b[0]) for a, b in only[game, "dcrl"]] == [(0.4, 0.5), (0.6, 0.6)]
+    text = script["tables"](found, [game], ["dcrl", "aac"])
+    row = next(line for line in text.splitlines() if line.startswith("| `dcrl` |"))
+    assert row.startswith("| `dcrl` | 3 | 0.40 | 0.67 | +0.267 [")  # (0.7 + 0.1 + 0) / 3
+    assert "| DoorKey-5x5-v0 | 0.40 -> 0.67 | - |" in text
