@@ -110,7 +110,7 @@ MINIWORLD_CANDIDATES = [
 #: one run on one thread trains at 160 (dcrl) to 214 (recurrent) frames/s, two side by side at
 #: 407-548 together, one run with two collector workers at 215-271: the suites run two at once
 MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
-#: issue 18's budget, about 6 core-hours for ~44 runs at ~480 frames/s on 2 cores: 120k frames
+#: issue 18's budget, about 6 core-hours for the 42 runs at ~480 frames/s on 2 cores: 120k frames
 #: each (about 9 min of wall time per pair of runs)
 MINIWORLD_FRAMES = 120_000
 #: the miniworld suite's tasks: WallGap and, until ``miniworld_probe`` has chosen the three the
@@ -269,6 +269,9 @@ SHARED = {
     "paper_ablation": {m: ("paper_a2c", o) for m, o in _ABLATION_SHARED.items()},
     "paper_27": {m: ("paper_a2c", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
+    # the probes are the recurrent cells' seed 0 on the envs the suites keep
+    "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
+    "popgym": {"recurrent": ("popgym_probe", "recurrent")},
 }
 #: the method each suite's paired table compares the others with (default: ``dcrl``); the
 #: ablations compare every variant with the paper's DCRL, beta 1/2
@@ -348,17 +351,26 @@ def home(suite: str, method: str, frames: int, view: int, game: str) -> tuple[st
 
     A :data:`SHARED` cell lives in the other suite's tree when both are run at their own budget
     and view and the other suite runs ``game`` (the runs are then identical); otherwise it is
-    run in its own.
+    run in its own. Shares are followed to the end of a chain (``miniworld_vector``'s recurrent
+    is ``miniworld``'s, which is ``miniworld_probe``'s).
     """
-    other = SHARED.get(suite, {}).get(method)
-    if other and view == DEFAULT_VIEW:
+    seen = {(suite, method)}
+    while True:
+        other = SHARED.get(suite, {}).get(method)
+        if not other or view != DEFAULT_VIEW:
+            return suite, method
         (defaults, budget, *_), (other_defaults, other_budget, other_games, _) = (
             SUITES[suite],
             SUITES[other[0]],
         )
-        if defaults is other_defaults and budget == other_budget == frames and game in other_games:
-            return other
-    return suite, method
+        if not (defaults is other_defaults and budget == other_budget == frames):
+            return suite, method
+        if game not in other_games:
+            return suite, method
+        if other in seen:
+            raise ValueError(f"SHARED has a cycle through {other}")
+        seen.add(other)
+        suite, method = other
 
 
 def cell_dir(out: Path, suite: str, game: str, method: str, frames: int, view: int) -> Path:

@@ -190,12 +190,29 @@ def test_miniworld_suites_read_the_overhead_view_but_the_vector_cells_and_share_
     methods = ["recurrent", "uaac_vector", "dcrl_vector"]
     runs = suite["runs_of"]("miniworld_vector", [wallgap], methods, [2], frames, 3)
     assert [r.name for r in runs] == [
-        f"miniworld/{wallgap}/recurrent/seed2",  # reads no state: the same run as miniworld's
+        # reads no state: the same run as miniworld's, which is the probe's
+        f"miniworld_probe/{wallgap}/recurrent/seed2",
         f"miniworld_vector/{wallgap}/uaac_vector/seed2",
         f"miniworld_vector/{wallgap}/dcrl_vector/seed2",
     ]
     assert [r.algo for r in runs] == ["recurrent", "uaac", "dcrl"]
     assert [dict(r.overrides)["miniworld_state"] for r in runs] == ["top_view", "vector", "vector"]
+    assert suite["home"]("miniworld", "recurrent", frames, 3, wallgap) == (
+        "miniworld_probe",
+        "recurrent",
+    )
+    # a chain stops where a link does not hold: at another budget each suite runs its own
+    assert suite["home"]("miniworld_vector", "recurrent", 4096, 3, wallgap) == (
+        "miniworld_vector",
+        "recurrent",
+    )
+    probe = suite["SUITES"]["miniworld_probe"]
+    assert probe[0] is suite["SUITES"]["miniworld"][0] and probe[1] == frames
+    assert probe[3]["recurrent"] == suite["SUITES"]["miniworld"][3]["recurrent"]
+    popgym = suite["SUITES"]["popgym"]
+    assert suite["SUITES"]["popgym_probe"][3]["recurrent"] == popgym[3]["recurrent"]
+    game = popgym[2][0]
+    assert suite["home"]("popgym", "recurrent", popgym[1], 3, game) == ("popgym_probe", "recurrent")
 
 
 def test_bootstrap_interval_matches_the_normal_approximation_of_the_mean():
