@@ -119,6 +119,9 @@ MINIWORLD_GAMES = MINIWORLD_CANDIDATES[:4]
 #: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
 #: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
 MMER_WINDOW = 65_536
+#: suites whose runs are also read at an earlier frame count: the paper's PPO table has a
+#: 1e5-frame column beside its 1e6 one, answered here from the same 5e5-frame runs
+EARLY = {"paper_ppo": 100_000, "ppo": 100_000}
 DEFAULT_VIEW = 3
 #: the training return whose first crossing :func:`frames_to` reports per run
 THRESHOLD = 0.8
@@ -485,6 +488,15 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=
 
         return ", ".join(f"{s}: {one(f)}" for s, f in hits) or "-"
 
+    early = EARLY.get(suite)
+    if early and early < frames:
+        at = {key: mean_se([return_at(*c, early) for c in runs]) for key, runs in curves.items()}
+        lines += [""] + table(
+            f"training return at {early:,} frames (the curve's height there: the mean return "
+            f"logged in the last {early // 20:,} frames before it), mean +- s.e. over seeds",
+            lambda g, m: fmt(at[g, m]),
+            {"": lambda g, m: at[g, m][0]},
+        )
     if any(g.startswith("popgym-") for g in games):
         mmer = {key: mean_se([max_mean(*c, MMER_WINDOW) for c in runs])
                 for key, runs in curves.items()}  # fmt: skip
@@ -548,6 +560,8 @@ def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: i
     for path in finished_runs(cell, seeds):
         curve = read_scalar(path.parent / "metrics" / "scalars", "train/episode_return")
         runs[path.parent.name] = {**read_summary(path), "speed": curve_mean(*curve, frames)}
+        if EARLY.get(suite, frames) < frames:
+            runs[path.parent.name]["early"] = return_at(*curve, EARLY[suite])
     return runs
 
 
@@ -559,21 +573,26 @@ def versus(
     Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
     differences are of the final training and eval returns and of the learning speed (the mean
     height of the training curve, :func:`curve_mean`), which separates methods that all end at
-    the same return but get there at different speeds. The last line counts the games (those
+    the same return but get there at different speeds, and for an :data:`EARLY` suite of the
+    return at its earlier frame count (:func:`return_at`). The last line counts the games (those
     every method ran) where ``target``'s mean training return is the highest, within 0.01 of
     the highest (a tie), or lower.
     """
     runs = {(g, m): _returns(out, suite, g, m, frames, view, seeds) for g in games for m in methods}
+    early = EARLY.get(suite) if EARLY.get(suite, frames) < frames else None
     lines = [
         f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
         "mean and 95 % bootstrap interval",
         "",
         "| baseline | pairs | games | training return difference | eval return difference "
-        "| learning speed difference |",
-        "|---|---|---|---|---|---|",
+        "| learning speed difference |"
+        + (f" return difference at {early:,} frames |" if early else ""),
+        "|---|---|---|---|---|---|" + ("---|" if early else ""),
     ]
     for other in (m for m in methods if m != target):
         diffs = {"train_return": [], "eval_return": [], "speed": []}
+        if early:
+            diffs["early"] = []
         paired_games = set()
         for game in games:
             mine, theirs = runs[game, target], runs[game, other]
@@ -701,6 +720,18 @@ def curve_mean(steps, values, frames: int, points: int = 50) -> float:
     if not steps:
         return math.nan
     return float(_curve(steps, values, frames, points)[1].mean())
+
+
+def return_at(steps, values, frames: int) -> float:
+    """The height at ``frames`` of the curve of a run whose budget was ``frames``.
+
+    That is the mean training return logged in the ``frames / 20`` frames up to ``frames``
+    (:func:`_trailing_mean`): what the run would have reported, had it stopped there. NaN
+    without data or if the run did not get that far.
+    """
+    if not steps or steps[-1] < frames - frames / 20:
+        return math.nan
+    return float(_trailing_mean(steps, values, np.array([float(frames)]), frames / 20)[0])
 
 
 def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -> float | None:

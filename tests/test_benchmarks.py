@@ -375,3 +375,38 @@ def test_heading_pairs_pairs_only_the_seeds_both_suites_finished(tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| `dcrl` |"))
     assert row.startswith("| `dcrl` | 3 | 0.40 | 0.67 | +0.267 [")  # (0.7 + 0.1 + 0) / 3
     assert "| DoorKey-5x5-v0 | 0.40 -> 0.67 | - |" in text
+
+
+def test_return_at_is_the_mean_return_logged_in_the_last_twentieth_before_it():
+    return_at = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["return_at"]
+    steps = list(range(1000, 500_001, 1000))
+    values = [s / 1e5 for s in steps]
+    # 96k, 97k, ..., 100k lie in (95k, 100k]
+    assert return_at(steps, values, 100_000) == pytest.approx(sum(range(96, 101)) / 5 / 100)
+    assert math.isnan(return_at(steps[:50], values[:50], 100_000))  # stopped at 50k
+    assert math.isnan(return_at([], [], 100_000))
+
+
+def test_ppo_reports_read_the_runs_at_1e5_frames_too(tmp_path):
+    game = "MiniGrid-DoorKey-6x6-v0"
+    for method, (early, late) in {"dcrl": (0.6, 0.9), "recurrent": (0.2, 0.9)}.items():
+        for seed in (0, 1):
+            cell = tmp_path / "ppo" / game / method
+            _write_summary(cell, seed, late, late)
+            (cell / f"seed{seed}" / "metrics" / "scalars" / "train").mkdir(parents=True)
+            rows = (
+                f"{step},{early if step <= 100_000 else late}"
+                for step in range(2048, 500_001, 2048)
+            )
+            (cell / f"seed{seed}" / "metrics/scalars/train/episode_return.csv").write_text(
+                "\n".join(rows) + "\n"
+            )
+    common = ["--suite", "ppo", "--games", game, "--methods", "recurrent,dcrl", "--report-only"]
+    out = run("benchmarks/suite.py", *common, "--out", str(tmp_path))
+    at = out[out.index("training return at 100,000 frames") :].splitlines()
+    assert next(line for line in at if line.startswith("| DoorKey-6x6-v0 |")) == (
+        "| DoorKey-6x6-v0 | 0.20 +- 0.00 | 0.60 +- 0.00 |"
+    )
+    row = next(line for line in out.splitlines() if line.startswith("| `recurrent` |"))
+    assert row.split(" | ")[3].startswith("+0.000")  # the same final return
+    assert row.split(" | ")[6].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
