@@ -19,7 +19,9 @@ and its tables can be re-made on a fresh clone with ``--report-only``. The
 report, ``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean
 training return of the last 100 episodes at the budget and the evaluation return without the
 state, each as mean +- standard error over seeds, the learning speed (the mean height of the
-training-return curve) and, per seed, the frames the curve takes to first reach 0.8.
+training-return curve) and, per seed, the frames the curve takes to first reach 0.8; the PPO
+suites also give the return at 1e5 frames (:data:`EARLY`, the paper's other PPO column) and
+the POPGym suites POPGym's MMER.
 """
 
 from __future__ import annotations
