@@ -16,16 +16,13 @@ import argparse
 import statistics
 from pathlib import Path
 
-from suite import A2C_GAMES, A2C_METHODS, bootstrap_interval, curve_mean, finished_runs
-
-from torchrl_dcrl.training import read_summary
-from torchrl_dcrl.training.plotting import read_scalar
+from suite import A2C_GAMES, A2C_METHODS, bootstrap_interval, finished_runs, read_run
 
 
-def _run(run: Path, frames: int) -> tuple[float, float]:
+def _run(summary: Path, frames: int) -> tuple[float, float]:
     """A finished run's (training return, learning speed)."""
-    curve = read_scalar(run / "metrics" / "scalars", "train/episode_return")
-    return read_summary(run)["train_return"], curve_mean(*curve, frames)
+    run = read_run(summary, frames)
+    return run["train_return"], run["speed"]
 
 
 def pairs(image: Path, heading: Path, games, methods, frames: int, seeds=None) -> dict:
@@ -37,8 +34,8 @@ def pairs(image: Path, heading: Path, games, methods, frames: int, seeds=None) -
     out = {}
     for game in games:
         for method in methods:
-            a = {p.parent.name: p.parent for p in finished_runs(image / game / method, seeds)}
-            b = {p.parent.name: p.parent for p in finished_runs(heading / game / method, seeds)}
+            a = {p.parent.name: p for p in finished_runs(image / game / method, seeds)}
+            b = {p.parent.name: p for p in finished_runs(heading / game / method, seeds)}
             both = sorted(set(a) & set(b), key=lambda name: int(name.removeprefix("seed")))
             if both:
                 out[game, method] = [(_run(a[s], frames), _run(b[s], frames)) for s in both]

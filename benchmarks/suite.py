@@ -490,8 +490,7 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=
 
         return ", ".join(f"{s}: {one(f)}" for s, f in hits) or "-"
 
-    early = EARLY.get(suite)
-    if early and early < frames:
+    if early := early_frames(suite, frames):
         at = {key: mean_se([return_at(*c, early) for c in runs]) for key, runs in curves.items()}
         lines += [""] + table(
             f"training return at {early:,} frames (the curve's height there: the mean return "
@@ -555,16 +554,27 @@ def finished_runs(cell: Path, seeds=None) -> list[Path]:
     return [p for p in paths if int(p.parent.name.removeprefix("seed")) in wanted]
 
 
+def early_frames(suite: str, frames: int) -> int | None:
+    """The :data:`EARLY` frame count the suite's runs are also read at, if below ``frames``."""
+    early = EARLY.get(suite)
+    return early if early and early < frames else None
+
+
+def read_run(summary: Path, frames: int, early: int | None = None) -> dict:
+    """A finished run's summary with its learning ``"speed"`` over ``frames`` (and, given
+    ``early``, its ``"early"`` return there, :func:`return_at`)."""
+    curve = read_scalar(summary.parent / "metrics" / "scalars", "train/episode_return")
+    run = {**read_summary(summary), "speed": curve_mean(*curve, frames)}
+    if early:
+        run["early"] = return_at(*curve, early)
+    return run
+
+
 def _returns(out: Path, suite: str, game: str, method: str, frames: int, view: int, seeds=None):
     """``{seed: summary}`` of one cell's finished runs, each with its learning ``"speed"``."""
     cell = cell_dir(out, suite, game, method, frames, view)
-    runs = {}
-    for path in finished_runs(cell, seeds):
-        curve = read_scalar(path.parent / "metrics" / "scalars", "train/episode_return")
-        runs[path.parent.name] = {**read_summary(path), "speed": curve_mean(*curve, frames)}
-        if EARLY.get(suite, frames) < frames:
-            runs[path.parent.name]["early"] = return_at(*curve, EARLY[suite])
-    return runs
+    early = early_frames(suite, frames)
+    return {p.parent.name: read_run(p, frames, early) for p in finished_runs(cell, seeds)}
 
 
 def versus(
@@ -581,7 +591,7 @@ def versus(
     the highest (a tie), or lower.
     """
     runs = {(g, m): _returns(out, suite, g, m, frames, view, seeds) for g in games for m in methods}
-    early = EARLY.get(suite) if EARLY.get(suite, frames) < frames else None
+    early = early_frames(suite, frames)
     lines = [
         f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
         "mean and 95 % bootstrap interval",
