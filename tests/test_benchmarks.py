@@ -410,3 +410,40 @@ def test_ppo_reports_read_the_runs_at_1e5_frames_too(tmp_path):
     row = next(line for line in out.splitlines() if line.startswith("| `recurrent` |"))
     assert row.split(" | ")[3].startswith("+0.000")  # the same final return
     assert row.split(" | ")[6].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
+
+
+def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        script = runpy.run_path(str(ROOT / "benchmarks" / "inside.py"))
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    game = "MiniGrid-DoorKey-5x5-v0"
+
+    def write(method: str, seed: int, scalars: dict[str, list[tuple[int, float]]]) -> None:
+        _write_summary(tmp_path / game / method, seed, 0.0, 0.0)
+        train = tmp_path / game / method / f"seed{seed}" / "metrics" / "scalars" / "train"
+        train.mkdir(parents=True)
+        for name, rows in scalars.items():
+            (train / f"{name}.csv").write_text("".join(f"{s},{v}\n" for s, v in rows))
+
+    returns = [(step, 1.0 if step > 900 else 0.0) for step in range(100, 2001, 100)]
+    # window (200, 600]: entropy logged at 300, 500 (and 100, 700 outside it)
+    write("dcrl", 0, {"entropy": [(100, 9.0), (300, 1.0), (500, 2.0), (700, 9.0)],
+                      "mc_explained_variance_oracle": [(400, 0.5)],
+                      "episode_return": returns})  # fmt: skip
+    write("dcrl", 1, {"entropy": [(400, 3.0)], "episode_return": returns})
+    write("recurrent", 0, {"entropy": [(800, 5.0)], "episode_return": returns})  # none inside
+    values = script["cell"](sorted((tmp_path / game / "dcrl").glob("seed*/summary.json")), 200, 600)
+    assert values["entropy"] == pytest.approx((1.5 + 3.0) / 2)  # per run, then over runs
+    assert values["mc_ev orc"] == pytest.approx(0.5)  # seed 1 did not log it: left out
+    assert math.isnan(values["mc_ev std"]) and math.isnan(values["clip"])
+    # the return at 600: the mean logged in (570, 600], flat 0 before frame 900
+    assert values["return"] == pytest.approx(0.0)
+    text = script["table"](tmp_path, [game], ["dcrl", "recurrent", "aac"], 200, 600)
+    header, _, dcrl, recurrent = text.splitlines()
+    assert header == "| game | method | n | entropy | mc_ev orc | return |"  # nothing else logged
+    assert dcrl == "| DoorKey-5x5-v0 | dcrl | 2 | 2.25 | 0.5 | 0 |"
+    assert recurrent == "| DoorKey-5x5-v0 | recurrent | 1 | - | - | 0 |"  # aac never ran
+    late = script["cell"]([tmp_path / game / "recurrent" / "seed0" / "summary.json"], 0, 2000)
+    assert late["return"] == pytest.approx(1.0) and late["entropy"] == pytest.approx(5.0)
