@@ -127,6 +127,9 @@ EARLY = {"paper_ppo": 100_000, "ppo": 100_000}
 DEFAULT_VIEW = 3
 #: the training return whose first crossing :func:`frames_to` reports per run
 THRESHOLD = 0.8
+#: the fewest logged returns (one per batch that finished an episode) a curve point's window
+#: must hold for :func:`frames_to` to count it
+MIN_LOGS = 3
 BETAS = {"beta1-5": 0.2, "beta1-3": 1 / 3, "beta1-2": 0.5, "beta2-3": 2 / 3, "beta4-5": 0.8}
 
 #: the paper's input: the image alone (the DCRL authors' networks never read MiniGrid's heading)
@@ -756,11 +759,17 @@ def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -
     is one of them. It is the first crossing; the curve may fall back under afterwards. Points
     before one full window (5 % of the budget) do not count: the first episodes to end are the
     short ones, on most games the lucky successes, so an early curve over-states the return.
+    Nor do points whose window holds fewer than :data:`MIN_LOGS` logged returns: with long
+    episodes and a small budget (MiniWorld's WallGap, 300 steps, 120k frames) the first full
+    window can hold a single batch's return, that of its few lucky episodes.
     """
     if not steps:
         return None
     grid, curve = _curve(steps, values, frames, points)
-    above = (curve >= threshold) & (grid >= frames / 20 - 1e-9)
+    logged = np.searchsorted(steps, grid, side="right") - np.searchsorted(
+        steps, grid - frames / 20, side="right"
+    )
+    above = (curve >= threshold) & (grid >= frames / 20 - 1e-9) & (logged >= MIN_LOGS)
     return float(grid[above.argmax()]) if above.any() else math.nan
 
 

@@ -302,6 +302,19 @@ def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it(
     assert frames_to([], [], 1000, 0.8) is None  # nothing logged: not "never"
 
 
+def test_frames_to_needs_three_logged_returns_in_a_window():
+    frames_to = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["frames_to"]
+    # MiniWorld's WallGap at 120k frames, 2,048 per batch: the first batch to finish an episode
+    # (at 4,096) had one lucky success, then none; the window is 6,000 frames
+    steps = [4096, 6144, *range(10240, 120_001, 2048)]
+    values = [0.85] + [0.0] * (len(steps) - 1)
+    assert math.isnan(frames_to(steps, values, 120_000, 0.8))  # (0, 6000] held one log only
+    # a run that succeeds from frame 30,720 on, on the grid 240, 480, ...: at 34,800 the window
+    # (28,800, 34,800] holds two logs of 0.9, too few; at 35,040 three (30,720 to 34,816)
+    values = [0.0 if s < 30_720 else 0.9 for s in steps]
+    assert frames_to(steps, values, 120_000, 0.8, points=500) == 35_040.0
+
+
 def test_suite_refuses_a_doc_without_its_markers_before_running(tmp_path):
     doc = tmp_path / "results.md"
     doc.write_text("<!-- suite:a2c -->\n<!-- /suite:a2c -->\n")
