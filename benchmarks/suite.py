@@ -115,9 +115,17 @@ MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
 #: issue 18's budget, about 6 core-hours for the 42 runs at ~480 frames/s on 2 cores: 120k frames
 #: each (about 9 min of wall time per pair of runs)
 MINIWORLD_FRAMES = 120_000
-#: the miniworld suite's tasks: WallGap and, until ``miniworld_probe`` has chosen the three the
-#: recurrent baseline learns best, the first three candidates
-MINIWORLD_GAMES = MINIWORLD_CANDIDATES[:4]
+#: the miniworld suite's tasks: WallGap and the three candidates the recurrent baseline learns
+#: fastest in ``miniworld_probe`` (seed 0, 120k frames, commit a84c6e6; learning speed, the mean
+#: height of the training curve): Hallway 0.85 and OneRoom 0.79 (both learned, training return
+#: 0.95 and 0.90), FourRooms 0.15 (partly, 0.23); TMazeLeft (0.04) and YMazeLeft (0.03) are not
+#: learned at all. WallGap, the paper's task, is kept although the probe barely learns it (0.07)
+MINIWORLD_GAMES = [
+    "MiniWorld-WallGap-v0",
+    "MiniWorld-Hallway-v0",
+    "MiniWorld-OneRoom-v0",
+    "MiniWorld-FourRooms-v0",
+]
 #: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
 #: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
 MMER_WINDOW = 65_536
