@@ -24,6 +24,15 @@ def run(*args, timeout=600):
     return result.stdout
 
 
+def benchmark_script(name: str) -> dict:
+    """The globals of ``benchmarks/<name>.py``, run as a module that can import ``suite``."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        return runpy.run_path(str(ROOT / "benchmarks" / f"{name}.py"))
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+
+
 def tables(printed: str) -> list[str]:
     """The markdown table rows of a suite's console output."""
     return [line for line in printed.splitlines() if line.startswith("|")]
@@ -358,11 +367,7 @@ def test_report_averages_the_games_means_with_their_standard_error(tmp_path):
 
 
 def test_heading_pairs_pairs_only_the_seeds_both_suites_finished(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        script = runpy.run_path(str(ROOT / "benchmarks" / "heading_pairs.py"))
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    script = benchmark_script("heading_pairs")
     game = "MiniGrid-DoorKey-5x5-v0"
     runs = {  # suite: {seed: training return}; each curve is flat at half the return
         "paper_a2c": {0: 0.2, 1: 0.0, 2: 0.4, 3: 0.6},  # seed 1: the heading suite lacks it
@@ -426,11 +431,7 @@ def test_ppo_reports_read_the_runs_at_1e5_frames_too(tmp_path):
 
 
 def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        script = runpy.run_path(str(ROOT / "benchmarks" / "inside.py"))
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    script = benchmark_script("inside")
     game = "MiniGrid-DoorKey-5x5-v0"
 
     def write(method: str, seed: int, scalars: dict[str, list[tuple[int, float]]]) -> None:
