@@ -728,10 +728,18 @@ def _trailing_mean(steps, values, grid, window: float):
 
     steps, values = np.asarray(steps, dtype=float), np.asarray(values, dtype=float)
     sums = np.concatenate([[0.0], np.cumsum(values)])
-    hi = np.searchsorted(steps, grid, side="right")
-    lo = np.minimum(np.searchsorted(steps, grid - window, side="right"), hi - 1).clip(0)
+    lo, hi = _window_bounds(steps, grid, window)
+    lo = np.minimum(lo, hi - 1).clip(0)
     hi = np.maximum(hi, lo + 1)
     return (sums[hi] - sums[lo]) / (hi - lo)
+
+
+def _window_bounds(steps, grid, window: float):
+    """For each grid point g, the index range ``[lo, hi)`` of the steps in ``(g - window, g]``."""
+    return (
+        np.searchsorted(steps, grid - window, side="right"),
+        np.searchsorted(steps, grid, side="right"),
+    )
 
 
 def curve_mean(steps, values, frames: int, points: int = 50) -> float:
@@ -774,10 +782,8 @@ def frames_to(steps, values, frames: int, threshold: float, points: int = 500) -
     if not steps:
         return None
     grid, curve = _curve(steps, values, frames, points)
-    logged = np.searchsorted(steps, grid, side="right") - np.searchsorted(
-        steps, grid - frames / 20, side="right"
-    )
-    above = (curve >= threshold) & (grid >= frames / 20 - 1e-9) & (logged >= MIN_LOGS)
+    lo, hi = _window_bounds(steps, grid, frames / 20)
+    above = (curve >= threshold) & (grid >= frames / 20 - 1e-9) & (hi - lo >= MIN_LOGS)
     return float(grid[above.argmax()]) if above.any() else math.nan
 
 
