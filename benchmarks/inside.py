@@ -10,8 +10,8 @@ critic that predicts the return it will see, 0 one no better than the batch mean
 V(h), ``orc`` the critic that reads the state: V(h, s), or V(s) for AAC), the actor's
 gradient norm and the share of saturated units in each network's tanh head; and the training
 return at ``--upto`` (the curve's height there, as the suite reports; without ``--upto``, at
-the run's last logged frame). A metric a method does
-not log (the recurrent baseline has no oracle critic, A2C no clip fraction) is ``-``.
+the run's last logged frame). A metric a method does not log (the recurrent baseline has no
+oracle critic, A2C no clip fraction) is ``-``.
 
 Reads what the training loop logs (``metrics/scalars/train/*.csv``); trains nothing.
 """
