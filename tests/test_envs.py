@@ -300,6 +300,23 @@ def test_popgym_envs_that_need_the_previous_action_observe_it():
 
 
 @pytest.mark.skipif(not HAS_POPGYM, reason="POPGym is not installed (extra [popgym])")
+def test_popgym_previous_action_comes_from_the_command_line():
+    from torchrl_dcrl.training import ConfigError, TrainConfig, env_kwargs, parse_args
+
+    def width(flags: list[str], env_id: str) -> int:
+        config = parse_args(["--env", env_id, *flags])
+        return make_env(env_id, num_envs=1, **env_kwargs(config)).reset()["observation"].shape[-1]
+
+    # RepeatPrevious (4 cards) is unmarked, MultiarmedBandit (2 outcomes, 10 arms) is marked
+    assert width([], "popgym-RepeatPreviousEasy-v0") == 4
+    assert width(["--previous-action", "on"], "popgym-RepeatPreviousEasy-v0") == 4 + 4
+    assert width([], "popgym-MultiarmedBanditEasy-v0") == 2 + 10
+    assert width(["--previous-action", "off"], "popgym-MultiarmedBanditEasy-v0") == 2
+    with pytest.raises(ConfigError, match="--previous-action must be auto, on or off.*'yes'"):
+        TrainConfig(env="popgym-RepeatPreviousEasy-v0", previous_action="yes").validate()
+
+
+@pytest.mark.skipif(not HAS_POPGYM, reason="POPGym is not installed (extra [popgym])")
 def test_popgym_continuous_actions_are_rejected_by_name():
     with pytest.raises(ValueError, match="PositionOnlyPendulumEasy"):
         make_env("popgym-PositionOnlyPendulumEasy-v0")

@@ -70,6 +70,13 @@ class TrainConfig:
         "own is 60x80. The renderer's cost grows with it",
         default="60x80",
     )
+    previous_action: Literal["auto", "on", "off"] = _help(
+        "POPGym: append the one-hot previous action to the observation. auto: only for the envs "
+        "POPGym marks obs_requires_prev_action (MultiarmedBandit, Battleship, Concentration, "
+        "MineSweeper), which cannot be solved without it; on: every env, as POPGym's own "
+        "baselines feed it; off: none",
+        default="auto",
+    )
     seed: int = _help("seed of the networks, the envs and the sampling", default=0)
     gamma: float = _help("discount", default=0.99)
     lmbda: float = _help("GAE lambda", default=0.95)
@@ -186,6 +193,10 @@ class TrainConfig:
                 f"--miniworld-state must be top_view or vector, got {self.miniworld_state!r}"
             )
         _obs_size(self.obs_size)
+        if self.previous_action not in _PREVIOUS_ACTION:
+            raise ConfigError(
+                f"--previous-action must be auto, on or off, got {self.previous_action!r}"
+            )
         if self.threads < 0:
             raise ConfigError(f"--threads must be >= 0, got {self.threads}")
         if self.eval_episodes < 0:
@@ -276,18 +287,26 @@ def _with(defaults: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]
 def env_kwargs(config: TrainConfig) -> dict[str, Any]:
     """The suite-specific ``make_env`` arguments of ``config``.
 
-    MiniGrid's view size; MiniWorld's state and resolution; nothing for the other suites.
+    MiniGrid's view size; MiniWorld's state and resolution; POPGym's previous action.
 
     Examples:
         >>> env_kwargs(TrainConfig(env="MiniWorld-WallGap-v0", obs_size="30x40"))
         {'state': 'top_view', 'obs_height': 30, 'obs_width': 40}
+        >>> env_kwargs(TrainConfig(env="popgym-CountRecallEasy-v0", previous_action="on"))
+        {'previous_action': True}
     """
     if config.env.startswith("MiniGrid-"):
         return {"agent_view_size": config.agent_view_size}
     if config.env.startswith("MiniWorld-"):
         height, width = _obs_size(config.obs_size)
         return {"state": config.miniworld_state, "obs_height": height, "obs_width": width}
+    if config.env.startswith("popgym-"):
+        return {"previous_action": _PREVIOUS_ACTION[config.previous_action]}
     return {}
+
+
+#: ``--previous-action`` -> ``make_popgym_env(previous_action=...)``
+_PREVIOUS_ACTION = {"auto": None, "on": True, "off": False}
 
 
 def _obs_size(text: str) -> tuple[int, int]:
@@ -336,8 +355,8 @@ FLAG_GROUPS = {
     "method": ("algo", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
                "guide_decay_fraction", "hidden_size", "grid_coding", "embedding_norm",
                "observation_keys"),
-    "environment": ("env", "agent_view_size", "miniworld_state", "obs_size", "num_envs", "seed",
-                    "eval_episodes"),
+    "environment": ("env", "agent_view_size", "miniworld_state", "obs_size", "previous_action",
+                    "num_envs", "seed", "eval_episodes"),
     "optimization": ("objective", "total_frames", "steps_per_env", "gamma", "lmbda", "lr",
                      "optimizer", "optimizer_eps", "rmsprop_alpha", "max_grad_norm", "grad_clip",
                      "entropy_coeff", "critic_coeff", "epochs", "minibatch_size",
