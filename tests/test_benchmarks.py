@@ -3,6 +3,7 @@
 The figures themselves come from running the scripts, never from tests.
 """
 
+import importlib.util
 import json
 import math
 import runpy
@@ -50,6 +51,18 @@ def test_training_throughput_smoke_with_peers():
     for name in ("ours PPO dcrl", "torch-ac PPO", "sb3-contrib RecurrentPPO", "torch-ac A2C"):
         assert name in out
     assert "DCRL / recurrent, PPO (wall time)" in out
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("miniworld") is None, reason="MiniWorld is not installed"
+)
+def test_miniworld_views_draws_each_suite_task_at_both_sizes(tmp_path):
+    out = tmp_path / "views.png"
+    assert run("benchmarks/miniworld_views.py", "--out", str(out)).strip() == f"wrote {out}"
+    from PIL import Image
+
+    width, height = Image.open(out).size  # 4 panels across, one row per task
+    assert width > height > 0
 
 
 def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
