@@ -189,6 +189,25 @@ def test_bad_flags_exit_with_one_line(args, message):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+def test_every_fixed_choice_option_is_checked_when_set_from_python():
+    from torchrl_dcrl.modules.encoders import EMBEDDING_NORMS, GRID_CODINGS
+    from torchrl_dcrl.training.config import ConfigError, choices
+
+    found = choices()
+    assert set(found) == {
+        "algo", "objective", "beta_schedule", "miniworld_state", "previous_action", "optimizer",
+        "grad_clip", "grid_coding", "embedding_norm", "logger", "collector",
+    }  # fmt: skip
+    assert found["objective"] == ("ppo", "a2c") and found["algo"] == ALGORITHMS
+    # the encoder's own lists are the config's
+    assert found["grid_coding"] == GRID_CODINGS and found["embedding_norm"] == EMBEDDING_NORMS
+    for name, allowed in found.items():
+        flag = name.replace("_", "-")
+        listed = ", ".join(allowed[:-1]) + f" or {allowed[-1]}"
+        with pytest.raises(ConfigError, match=rf"^--{flag} must be {listed}, got 'bogus'$"):
+            TrainConfig(env=ENV, **{name: "bogus"}).validate()
+
+
 def test_help_documents_every_flag():
     out = run_recipe("a2c_dcrl.py", "--help").stdout
     for flag in (

@@ -7,6 +7,7 @@ import dataclasses
 import difflib
 import sys
 import textwrap
+import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
@@ -16,6 +17,7 @@ __all__ = [
     "OneLineParser",
     "TrainConfig",
     "a2c_defaults",
+    "choices",
     "env_kwargs",
     "parse_args",
     "ppo_defaults",
@@ -152,15 +154,11 @@ class TrainConfig:
         """Raise :class:`ConfigError` naming the first bad option."""
         if not self.env:
             raise ConfigError("--env is required")
-        if self.algo not in ALGORITHMS:
-            raise ConfigError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
-        if self.objective not in ("ppo", "a2c"):
-            raise ConfigError(f"--objective must be ppo or a2c, got {self.objective!r}")
-        if self.beta_schedule not in ("constant", "linear", "cosine", "adaptive"):
-            raise ConfigError(
-                "--beta-schedule must be constant, linear, cosine or adaptive, got "
-                f"{self.beta_schedule!r}"
-            )
+        for name, allowed in choices().items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(
+                    f"--{_flag(name)} must be {_either(allowed)}, got {getattr(self, name)!r}"
+                )
         if self.beta_min > self.beta_max:
             raise ConfigError(f"--beta-min {self.beta_min} exceeds --beta-max {self.beta_max}")
         for name in (
@@ -188,15 +186,7 @@ class TrainConfig:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
-        if self.miniworld_state not in ("top_view", "vector"):
-            raise ConfigError(
-                f"--miniworld-state must be top_view or vector, got {self.miniworld_state!r}"
-            )
         _obs_size(self.obs_size)
-        if self.previous_action not in _PREVIOUS_ACTION:
-            raise ConfigError(
-                f"--previous-action must be auto, on or off, got {self.previous_action!r}"
-            )
         if self.threads < 0:
             raise ConfigError(f"--threads must be >= 0, got {self.threads}")
         if self.eval_episodes < 0:
@@ -335,6 +325,29 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
+def choices() -> dict[str, tuple[str, ...]]:
+    """The allowed values of ``--algo`` and of each ``Literal`` option, by field name.
+
+    The one source of both ``--help``'s choices and :meth:`TrainConfig.validate`'s check.
+
+    Examples:
+        >>> choices()["objective"]
+        ('ppo', 'a2c')
+    """
+    hints = typing.get_type_hints(TrainConfig)
+    found = {
+        f.name: typing.get_args(hints[f.name])
+        for f in fields(TrainConfig)
+        if typing.get_origin(hints[f.name]) is Literal
+    }
+    return {"algo": ALGORITHMS, **found}
+
+
+def _either(allowed: tuple[str, ...]) -> str:
+    """``('a', 'b', 'c')`` as ``"a, b or c"``."""
+    return f"{', '.join(allowed[:-1])} or {allowed[-1]}" if len(allowed) > 1 else allowed[0]
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line (no usage block), exit status 2.
 
@@ -413,13 +426,12 @@ def parse_args(
             )
             continue
         kind = {"int": int, "float": float}.get(str(f.type), str)
-        choices = None
-        if str(f.type).startswith("Literal"):
-            choices = [c.strip().strip("'\"") for c in str(f.type)[8:-1].split(",")]
-        if f.name == "algo":
-            choices = list(ALGORITHMS)
         groups[f.name].add_argument(
-            flag, type=kind, default=default, choices=choices, help=f.metadata["help"]
+            flag,
+            type=kind,
+            default=default,
+            choices=choices().get(f.name),
+            help=f.metadata["help"],
         )
     args = parser.parse_args(argv)
     config = TrainConfig(**vars(args))
