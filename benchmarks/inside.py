@@ -23,22 +23,10 @@ import math
 import statistics
 from pathlib import Path
 
+from suite import INSIDE_COLUMNS as COLUMNS
 from suite import finished_runs, return_at
 
 from torchrl_dcrl.training.plotting import read_scalar
-
-#: column -> the scalar it averages (``train/<name>``)
-COLUMNS = {
-    "entropy": "entropy",
-    "clip": "clip_fraction",
-    "kl": "kl_approx",
-    "mc_ev std": "mc_explained_variance_standard",
-    "mc_ev orc": "mc_explained_variance_oracle",
-    "|g| actor": "grad_norm_actor",
-    "sat actor": "saturation_actor",
-    "sat std": "saturation_standard",
-    "sat orc": "saturation_oracle",
-}
 
 
 def window_mean(steps, values, after: float, upto: float) -> float:

@@ -342,11 +342,28 @@ SHARED = {
 TARGET = {"ablation": "beta1-2", "paper_ablation": "beta1-2"}
 
 
-#: what a record keeps of a run: all that :func:`report`, :func:`versus` and :func:`paired` read
+#: what benchmarks/inside.py shows of each cell: column -> the training scalar it averages
+#: (``train/<name>``)
+INSIDE_COLUMNS = {
+    "entropy": "entropy",
+    "clip": "clip_fraction",
+    "kl": "kl_approx",
+    "mc_ev std": "mc_explained_variance_standard",
+    "mc_ev orc": "mc_explained_variance_oracle",
+    "|g| actor": "grad_norm_actor",
+    "sat actor": "saturation_actor",
+    "sat std": "saturation_standard",
+    "sat orc": "saturation_oracle",
+}
+#: what a record keeps of a run: all that :func:`report`, :func:`versus` and :func:`paired` read,
+#: and (from issue 18's POPGym suite on) the scalars of :data:`INSIDE_COLUMNS`, so that
+#: benchmarks/inside.py can look inside a run from its record alone
 KEPT = (
     "summary.json",
-    "metrics/scalars/train/episode_return.csv",
-    "metrics/scalars/train/beta.csv",
+    *(
+        f"metrics/scalars/train/{name}.csv"
+        for name in ("episode_return", "beta", *INSIDE_COLUMNS.values())
+    ),
 )
 
 

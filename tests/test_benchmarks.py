@@ -102,10 +102,14 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
         p.parent for p in records if p.name == "summary.json"
     } and len({p.parent for p in records if p.name == "summary.json"}) == 4
     assert not any(p.suffix in (".pt", ".png") for p in records)
+    inside_before = run("benchmarks/inside.py", str(tmp_path / "ablation")).splitlines()[1:]
     shutil.rmtree(tmp_path / "ablation")
     remade = run(*args, "--report-only")
     assert "restored 4 finished runs" in remade and "kept" not in remade
     assert tables(remade) == tables(out)
+    # ... and what benchmarks/inside.py reads: it sees the same inside the restored runs
+    inside = run("benchmarks/inside.py", str(tmp_path / "ablation")).splitlines()[1:]
+    assert inside == inside_before and "| entropy | |g| actor | sat actor |" in inside[1]
     # --doc writes the tables between the suite's markers, keeps the rest, copies the curves
     doc = tmp_path / "docs" / "results.md"
     doc.parent.mkdir()
