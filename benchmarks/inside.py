@@ -110,7 +110,8 @@ def main() -> None:
         )
     )
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
-    window = f"({args.after:,.0f}, {args.upto:,.0f}]" if math.isfinite(args.upto) else "all"
+    end = f"{args.upto:,.0f}" if math.isfinite(args.upto) else "end"
+    window = f"({args.after:,.0f}, {end}]" if args.after or math.isfinite(args.upto) else "all"
     print(f"{args.root}, frames {window}\n")
     print(table(args.root, games, methods, args.after, args.upto, seeds), end="")
 
