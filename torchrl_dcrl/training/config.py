@@ -414,6 +414,7 @@ def parse_args(
         name: parser.add_argument_group(title) for title, names in FLAG_GROUPS.items()
         for name in names
     }  # fmt: skip
+    allowed = choices()
     for f in fields(TrainConfig):
         default = defaults.get(f.name, f.default)
         flag = f"--{_flag(f.name)}"
@@ -430,7 +431,7 @@ def parse_args(
             flag,
             type=kind,
             default=default,
-            choices=choices().get(f.name),
+            choices=allowed.get(f.name),
             help=f.metadata["help"],
         )
     args = parser.parse_args(argv)
