@@ -18,6 +18,7 @@ at convergence ``E g`` is near 0 under every estimator.
 from __future__ import annotations
 
 import argparse
+import logging
 
 import torch
 
@@ -33,6 +34,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    # TorchRL logs to stdout at INFO (a storage's allocation, once per minibatch buffer): keep the
+    # table clean enough to redirect into a file
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
     print(TABLE_HEADER, flush=True)
     for run_dir in args.run_dirs:
         torch.manual_seed(args.seed)

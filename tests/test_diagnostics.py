@@ -18,7 +18,7 @@ from torchrl_dcrl.diagnostics import (
 )
 from torchrl_dcrl.diagnostics.gradient_noise import TABLE_HEADER, snr_difference
 from torchrl_dcrl.diagnostics.variance import bandit_posterior
-from torchrl_dcrl.training import TrainConfig, a2c_defaults, train
+from torchrl_dcrl.training import TrainConfig, a2c_defaults, ppo_defaults, train
 
 ROOT = Path(__file__).parents[1]
 
@@ -183,16 +183,25 @@ def test_advantage_gradient_noise_needs_both_critics(tmp_path):
         advantage_gradient_noise(_train_briefly(tmp_path, "MiniGrid-Empty-5x5-v0", "uaac"))
 
 
-def test_advantage_noise_script_prints_a_row_per_run(empty_run):
+def test_advantage_noise_script_prints_a_row_per_run(tmp_path):
+    # PPO, whose minibatch buffer makes TorchRL log an INFO line to stdout
+    config = TrainConfig(
+        **{**ppo_defaults(steps_per_env=32, minibatch_size=64, epochs=1),
+           "env": "MiniGrid-Empty-Random-6x6-v0", "algo": "dcrl", "num_envs": 4,
+           "hidden_size": 16, "eval_episodes": 0, "progress": False, "total_frames": 128,
+           "log_dir": str(tmp_path)}
+    )  # fmt: skip
+    train(config.validate())
     result = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "advantage_noise.py"), str(empty_run),
+        [sys.executable, str(ROOT / "benchmarks" / "advantage_noise.py"), str(tmp_path),
          "--batches", "2"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    lines = [line for line in result.stdout.splitlines() if line.startswith("|")]
+    lines = result.stdout.splitlines()
+    assert all(line.startswith("|") for line in lines), lines  # a table only: it is redirected
     assert lines[0] == TABLE_HEADER.splitlines()[0] and len(lines) == 3
-    assert lines[2].startswith(f"| {empty_run} | ")
+    assert lines[2].startswith(f"| {tmp_path} | ")
 
 
 def test_bandit_posterior_counts_each_arms_payouts_from_the_observations():
