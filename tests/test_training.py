@@ -403,3 +403,38 @@ def test_evaluation_counts_the_actions_the_policy_takes():
     expected = [taken.count(a) / len(taken) for a in range(3)]
     assert result["eval_action_freq"] == pytest.approx(expected)
     assert expected[0] == 0 and expected[1] > 0 and expected[2] > 0
+
+
+def test_dcrl_at_beta_0_is_uaac_on_dcrls_random_stream(tmp_path, monkeypatch):
+    """With beta 0 the history critic reaches nothing the actor or the oracle critic learn from:
+    DCRL's run is UAAC's, bit for bit, once UAAC draws the history critic's initial weights too.
+    (docs/results.md, POPGym: the beta-0 runs are UAAC on other random streams.)"""
+    import torchrl_dcrl.training.agent as agent_module
+
+    def run(name: str, algo: str) -> dict[str, list[float]]:
+        config = TrainConfig(
+            **{**ppo_defaults(steps_per_env=32, minibatch_size=64, epochs=2),
+               "env": "MiniGrid-DoorKey-5x5-v0", "algo": algo, "beta": 0.0, "num_envs": 4,
+               "hidden_size": 16, "eval_episodes": 0, "progress": False, "threads": 1,
+               "total_frames": 384, "log_dir": str(tmp_path / name)}
+        )  # fmt: skip
+        train(config.validate())
+        scalars = tmp_path / name / "metrics" / "scalars"
+        names = ("loss_objective", "loss_critic_oracle", "entropy", "grad_norm_actor")
+        return {n: read_scalar(scalars, f"train/{n}")[1] for n in names}
+
+    dcrl = run("dcrl", "dcrl")
+    uaac = run("uaac", "uaac")
+    build = agent_module._critic
+
+    def draw_dcrls_history_critic(kind, slot, *args):
+        if kind is None and slot == "standard":
+            build("h", slot, *args)  # DCRL's draws, at the same point, then thrown away
+            return None
+        return build(kind, slot, *args)
+
+    monkeypatch.setattr(agent_module, "_critic", draw_dcrls_history_critic)
+    shifted = run("uaac_shifted", "uaac")
+    assert len(dcrl["loss_objective"]) == 3
+    assert shifted == dcrl  # the same numbers, not merely close
+    assert uaac["loss_objective"] != dcrl["loss_objective"]  # the stream alone tells them apart
