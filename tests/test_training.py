@@ -413,9 +413,7 @@ def test_dcrl_at_beta_0_is_uaac_on_dcrls_random_stream(tmp_path, monkeypatch):
 
     def run(name: str, algo: str) -> dict[str, list[float]]:
         config = TrainConfig(
-            **{**ppo_defaults(steps_per_env=32, minibatch_size=64, epochs=2),
-               "env": "MiniGrid-DoorKey-5x5-v0", "algo": algo, "beta": 0.0, "num_envs": 4,
-               "hidden_size": 16, "eval_episodes": 0, "progress": False, "threads": 1,
+            **{**PPO_SMALL, "algo": algo, "beta": 0.0, "eval_episodes": 0, "threads": 1,
                "total_frames": 384, "log_dir": str(tmp_path / name)}
         )  # fmt: skip
         train(config.validate())
