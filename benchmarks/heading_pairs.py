@@ -16,7 +16,9 @@ import argparse
 import statistics
 from pathlib import Path
 
-from suite import A2C_GAMES, A2C_METHODS, bootstrap_interval, finished_runs, read_run
+from curves import bootstrap_interval
+from records import finished_runs, read_run
+from suites import A2C_GAMES, A2C_METHODS
 
 
 def _run(summary: Path, frames: int) -> tuple[float, float]:

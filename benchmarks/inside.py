@@ -23,8 +23,9 @@ import math
 import statistics
 from pathlib import Path
 
-from suite import INSIDE_COLUMNS as COLUMNS
-from suite import finished_runs, return_at
+from curves import return_at
+from records import INSIDE_COLUMNS as COLUMNS
+from records import finished_runs
 
 from torchrl_dcrl.training.plotting import read_scalar
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from suite import MINIWORLD_GAMES
+from suites import MINIWORLD_GAMES
 
 from torchrl_dcrl.envs.miniworld import make_miniworld_env
 

@@ -27,6 +27,13 @@ def run(*args, timeout=600):
     return result.stdout
 
 
+def benchmark(name: str):
+    """The module ``benchmarks/<name>.py``, imported as the scripts import each other."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    return importlib.import_module(name)
+
+
 def benchmark_script(name: str) -> dict:
     """The globals of ``benchmarks/<name>.py``, run as a module that can import ``suite``."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -124,7 +131,7 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
 
 def test_suite_runs_sequentially_without_ray(tmp_path):
     code = (
-        "import runpy, sys; sys.modules['ray'] = None; "
+        "import runpy, sys; sys.modules['ray'] = None; sys.path.insert(0, 'benchmarks'); "
         "sys.argv = ['suite.py', '--suite', 'a2c', '--games', 'MiniGrid-Empty-Random-6x6-v0', "
         f"'--methods', 'dcrl_adaptive', '--seeds', '3', '--frames', '256', '--out', '{tmp_path}']; "
         "runpy.run_path('benchmarks/suite.py', run_name='__main__')"
@@ -186,7 +193,7 @@ def test_suite_reports_only_the_seeds_it_is_given(tmp_path):
 
 
 def test_suite_names_shared_runs_after_the_suite_they_run_in():
-    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    suite = vars(benchmark("suites"))
     g = "MiniGrid-DoorKey-5x5-v0"
     runs = suite["runs_of"]("ablation", [g], ["beta1-3", "orc_critic_only"], [4], 100_000, 3)
     assert [r.name for r in runs] == [f"ablation/{g}/beta1-3/seed4", f"a2c/{g}/uaac/seed4"]
@@ -196,7 +203,7 @@ def test_suite_names_shared_runs_after_the_suite_they_run_in():
 
 
 def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suites_games():
-    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    suite = vars(benchmark("suites"))
     assert len(suite["GAMES_27"]) == len(set(suite["GAMES_27"])) == 27
     shared, own = "MiniGrid-DoorKey-5x5-v0", "MiniGrid-Empty-8x8-v0"  # in paper_a2c / not
     runs = suite["runs_of"]("paper_27", [shared, own], ["dcrl"], [1], 100_000, 3)
@@ -213,7 +220,7 @@ def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suit
 
 
 def test_miniworld_suites_read_the_overhead_view_but_the_vector_cells_and_share_the_recurrent():
-    suite = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))
+    suite = vars(benchmark("suites"))
     wallgap, frames = "MiniWorld-WallGap-v0", suite["MINIWORLD_FRAMES"]
     assert wallgap in suite["MINIWORLD_GAMES"] and len(suite["MINIWORLD_GAMES"]) == 4
     three = ["recurrent", "uaac", "dcrl"]
@@ -253,7 +260,7 @@ def test_miniworld_suites_read_the_overhead_view_but_the_vector_cells_and_share_
 def test_bootstrap_interval_matches_the_normal_approximation_of_the_mean():
     import numpy as np
 
-    bootstrap = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["bootstrap_interval"]
+    bootstrap = benchmark("curves").bootstrap_interval
     values = np.random.default_rng(1).normal(0.3, 2.0, 400)
     low, high = bootstrap(list(values), resamples=20_000)
     half = 1.96 * values.std(ddof=1) / np.sqrt(len(values))  # the CLT interval, ~0.196
@@ -263,7 +270,7 @@ def test_bootstrap_interval_matches_the_normal_approximation_of_the_mean():
 
 
 def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
-    versus = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["versus"]
+    versus = benchmark("report").versus
     a, b = "MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"
     cells = {  # (game, method): {seed: training return}; eval = training - 0.1
         (a, "dcrl"): {0: 0.9, 1: 0.8, 2: 0.7},
@@ -279,7 +286,10 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
             (curve / "train").mkdir(parents=True)
             rows = (f"{step},{train / 2}" for step in range(1000, 100_001, 1000))
             (curve / "train" / "episode_return.csv").write_text("\n".join(rows) + "\n")
-    text = versus("a2c", [a, b], "dcrl", ["recurrent", "dcrl"], tmp_path, 100_000, 3)
+    cells = benchmark("records").load_cells(
+        tmp_path, "a2c", [a, b], ["recurrent", "dcrl"], 100_000, 3
+    )
+    text = versus("a2c", [a, b], "dcrl", ["recurrent", "dcrl"], cells, 100_000)
     row = next(line for line in text.splitlines() if line.startswith("| `recurrent` |"))
     diffs = [0.4, 0.2, 0.0, -0.005]  # DoorKey seeds 0-1, LavaGap seeds 0-1
     mean = sum(diffs) / 4
@@ -295,7 +305,7 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
 def test_curves_are_trailing_means_over_a_frame_window():
     import numpy as np
 
-    trailing_mean = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["_trailing_mean"]
+    trailing_mean = benchmark("curves").trailing_mean
     rng = np.random.default_rng(0)
     steps = np.sort(rng.choice(np.arange(1, 1000), size=60, replace=False))
     values = rng.normal(size=60)
@@ -309,7 +319,7 @@ def test_curves_are_trailing_means_over_a_frame_window():
 
 
 def test_learning_speed_is_the_mean_height_of_the_curve():
-    curve_mean = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["curve_mean"]
+    curve_mean = benchmark("curves").curve_mean
     steps = list(range(10, 1001, 10))  # a return of 0 up to frame 600, 1 after it
     values = [float(s > 600) for s in steps]
     # the curve at frame f averages the logs in (f - 50, f]: 0 up to 600, 1 from 650 on, and at
@@ -320,7 +330,7 @@ def test_learning_speed_is_the_mean_height_of_the_curve():
 
 
 def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it():
-    frames_to = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["frames_to"]
+    frames_to = benchmark("curves").frames_to
     steps = list(range(10, 1001, 10))  # a return of 0 up to frame 600, 1 after it
     values = [float(s > 600) for s in steps]
     # the curve at f averages the logs in (f - 50, f]; on the grid f = 2, 4, ..., 1000 it is
@@ -338,7 +348,7 @@ def test_frames_to_threshold_is_the_first_grid_point_where_the_curve_reaches_it(
 
 
 def test_frames_to_needs_three_logged_returns_in_a_window():
-    frames_to = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["frames_to"]
+    frames_to = benchmark("curves").frames_to
     # MiniWorld's WallGap at 120k frames, 2,048 per batch: the first batch to finish an episode
     # (at 4,096) had one lucky success, then none; the window is 6,000 frames
     steps = [4096, 6144, *range(10240, 120_001, 2048)]
@@ -364,7 +374,7 @@ def test_suite_refuses_a_doc_without_its_markers_before_running(tmp_path):
 
 
 def test_mmer_is_the_best_mean_over_whole_frame_windows():
-    max_mean = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["max_mean"]
+    max_mean = benchmark("curves").max_mean
     steps = [10, 20, 30, 40, 50, 60, 70, 80, 90, 100]
     values = [0.0, 0.3, 0.3, 0.5, 0.7, 0.6, 0.1, 0.2, 0.0, 0.9]
     # windows of 30 frames: (0, 30] mean 0.2, (30, 60] mean 0.6, (60, 90] 0.1; (90, 120] holds
@@ -377,7 +387,7 @@ def test_mmer_is_the_best_mean_over_whole_frame_windows():
 
 
 def test_report_averages_the_games_means_with_their_standard_error(tmp_path):
-    report = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["report"]
+    report = benchmark("report").report
     games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0", "MiniGrid-Unlock-v0"]
     seeds = {games[0]: [0.9, 0.7], games[1]: [0.4, 0.4], games[2]: [0.1, 0.0]}
     for game, returns in seeds.items():
@@ -393,7 +403,7 @@ def test_report_averages_the_games_means_with_their_standard_error(tmp_path):
 
 
 def test_report_gives_each_runs_frames_per_second_as_median_and_range(tmp_path):
-    report = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["report"]
+    report = benchmark("report").report
     games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-Unlock-v0"]
     for seed, fps in enumerate([1500.0, 980.4, 1100.0]):
         _write_summary(tmp_path / "a2c" / games[0] / "dcrl", seed, 0.5, 0.5, fps)
@@ -437,7 +447,7 @@ def test_heading_pairs_pairs_only_the_seeds_both_suites_finished(tmp_path):
 
 
 def test_return_at_is_the_mean_return_logged_in_the_last_twentieth_before_it():
-    return_at = runpy.run_path(str(ROOT / "benchmarks" / "suite.py"))["return_at"]
+    return_at = benchmark("curves").return_at
     steps = list(range(1000, 500_001, 1000))
     values = [s / 1e5 for s in steps]
     # 96k, 97k, ..., 100k lie in (95k, 100k]

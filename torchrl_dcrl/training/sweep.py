@@ -19,6 +19,7 @@ import time
 import traceback
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, fields
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -225,6 +226,8 @@ def run_sweep(
 ) -> list[dict[str, Any]]:
     """Run ``runs`` as Ray tasks (finished ones are read back, not rerun) and tabulate them.
 
+    Without Ray installed (and no ``address``) the runs go one after another in this process.
+
     Args:
         runs: the cells, e.g. from :func:`make_grid`.
         base: config values every run starts from (e.g. ``ppo_defaults()``).
@@ -239,7 +242,8 @@ def run_sweep(
         One row per run (the content of ``results.json``), in the order of ``runs``.
 
     Raises:
-        ConfigError: a run's config is invalid (named), or Ray is missing.
+        ConfigError: a run's config is invalid (named), or ``address`` is given and Ray is
+            missing.
     """
     from torchrl_dcrl.training.loop import read_summary
 
@@ -262,6 +266,66 @@ def run_sweep(
 
     from tqdm import tqdm
 
+    start = time.perf_counter()
+    here = not address and not _have_ray()
+    desc = "sweep (sequential: no Ray)" if here else None
+    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", disable=not progress,
+               desc=desc)  # fmt: skip
+    run_all = _run_here if here else partial(_run_on_ray, address=address)
+    try:
+        run_all(todo, configs, rows, bar, cpus_per_run=cpus_per_run, retries=retries,
+                write=lambda: _write(rows, table_dir))  # fmt: skip
+    finally:
+        bar.close()
+        _write(rows, table_dir)
+    failed = sum(r["status"] == "failed" for r in rows.values())
+    print(
+        f"sweep: {len(runs) - failed}/{len(runs)} runs finished "
+        f"({len(todo)} run now, {time.perf_counter() - start:.0f} s); "
+        f"table in {table_dir}/results.csv"
+    )
+    return list(rows.values())
+
+
+def _have_ray() -> bool:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _finished(run: SweepRun, configs, rows, attempts: int, summary, bar) -> None:
+    rows[run] = _row(run, configs[run], "finished", attempts, summary)
+    bar.update(1)
+    bar.set_postfix(last=f"{run.name} {summary['train_return']:.2f}")
+
+
+def _failed(run: SweepRun, configs, rows, attempts: int, error: str, bar) -> None:
+    rows[run] = _row(run, configs[run], "failed", attempts, error=error)
+    bar.write(f"failed (attempt {attempts}): {run.name}: {rows[run]['error']}")
+
+
+def _run_here(todo, configs, rows, bar, *, cpus_per_run: int, retries: int, write) -> None:
+    """Run ``todo`` one after another in this process: the sweep without Ray."""
+    for run in todo:
+        for attempt in range(1, retries + 2):
+            rows[run].update(status="running", attempts=attempt)
+            try:
+                summary = execute(dataclasses.asdict(configs[run]), cpus_per_run)
+            except Exception:  # report and go on: one broken run must not stop the sweep
+                _failed(run, configs, rows, attempt, traceback.format_exc(), bar)
+                write()
+                continue
+            _finished(run, configs, rows, attempt, summary, bar)
+            write()
+            break
+
+
+def _run_on_ray(
+    todo, configs, rows, bar, *, cpus_per_run: int, retries: int, write, address: str
+) -> None:
+    """Run ``todo`` as Ray tasks, as many at once as the cluster has room for."""
     from torchrl_dcrl.training.distributed import init_ray
 
     ray = init_ray(address)
@@ -275,8 +339,6 @@ def run_sweep(
         pending[task.remote(config, cpus_per_run)] = run
         rows[run].update(status="running", attempts=attempts[run])
 
-    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", disable=not progress)
-    start = time.perf_counter()
     try:
         for run in todo:
             submit(run)
@@ -287,24 +349,12 @@ def run_sweep(
                 summary = ray.get(ref)
             except Exception as err:  # the task raised (or its worker died): report, retry once
                 error = getattr(err, "traceback_str", None) or traceback.format_exc()
-                rows[run] = _row(run, configs[run], "failed", attempts[run], error=error)
-                bar.write(f"failed (attempt {attempts[run]}): {run.name}: {rows[run]['error']}")
+                _failed(run, configs, rows, attempts[run], error, bar)
                 if attempts[run] <= retries:
                     submit(run)
             else:
-                rows[run] = _row(run, configs[run], "finished", attempts[run], summary)
-                bar.update(1)
-                bar.set_postfix(last=f"{run.name} {summary['train_return']:.2f}")
-            _write(rows, table_dir)
+                _finished(run, configs, rows, attempts[run], summary, bar)
+            write()
     finally:
-        bar.close()
         for ref in pending:  # interrupted: the runs in flight resume from their checkpoints
             ray.cancel(ref, force=True)
-        _write(rows, table_dir)
-    failed = sum(r["status"] == "failed" for r in rows.values())
-    print(
-        f"sweep: {len(runs) - failed}/{len(runs)} runs finished "
-        f"({len(todo)} run now, {time.perf_counter() - start:.0f} s); "
-        f"table in {table_dir}/results.csv"
-    )
-    return list(rows.values())

@@ -1,0 +1,192 @@
+"""The field's statistics over a suite's games, from rliable (Agarwal et al., NeurIPS 2021).
+
+A suite's scores for one method are a ``(runs, games)`` matrix: one final training return (or
+learning speed) per seed and game. Every function here takes such matrices, with the same
+seeds in the same order for every method, and answers with a point estimate and a 95 %
+interval whose resampling unit it names:
+
+- :func:`aggregates`: the interquartile mean (IQM) and the mean over all runs of all games,
+  intervals from rliable's stratified bootstrap (**runs resampled within games**);
+- :func:`improvement`: the probability of improvement ``P(X > Y)``, the chance that a run of
+  X on a game beats a run of Y on the same game, averaged over the games (rliable's
+  ``probability_of_improvement``; runs resampled within games, independently per method);
+- :func:`paired_difference`: the mean of ``X - Y`` over (game, seed) pairs, with two
+  intervals: runs resampled within games (the uncertainty of these games' results under other
+  seeds) and **games and runs** resampled (rliable's ``task_bootstrap``: how far the figure
+  holds for other games like these), the one a verdict reads;
+- :func:`profiles`: performance profiles, the share of runs whose score exceeds each
+  threshold, with stratified-bootstrap bands.
+
+Every bootstrap draws from a fixed seed, so a report rebuilds to the byte.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: bootstrap resamples of every interval
+REPS = 10_000
+#: the seed of every bootstrap's random state
+SEED = 0
+#: the intervals' coverage
+LEVEL = 0.95
+
+
+def _rly():
+    from rliable import library, metrics
+
+    return library, metrics
+
+
+def _state() -> np.random.RandomState:
+    return np.random.RandomState(SEED)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate and its interval, and what the interval resampled.
+
+    Examples:
+        >>> Estimate(0.2, 0.1, 0.3, "games and runs").text()
+        '+0.200 [+0.100, +0.300]'
+        >>> Estimate(0.2, 0.1, 0.3, "runs within games").verdict
+        'better'
+    """
+
+    value: float
+    low: float
+    high: float
+    unit: str
+
+    def text(self, digits: int = 3, sign: bool = True) -> str:
+        """``"+0.027 [-0.000, +0.061]"``."""
+        f = f"{{:{'+' if sign else ''}.{digits}f}}"
+        return f"{f.format(self.value)} [{f.format(self.low)}, {f.format(self.high)}]"
+
+    @property
+    def verdict(self) -> str:
+        """``better`` if the interval lies above 0, ``worse`` if below, else ``level``."""
+        if self.low > 0:
+            return "better"
+        if self.high < 0:
+            return "worse"
+        return "level"
+
+
+def _check(scores: dict[str, np.ndarray]) -> None:
+    shapes = {name: np.shape(s) for name, s in scores.items()}
+    if len(set(shapes.values())) != 1 or any(len(s) != 2 for s in shapes.values()):
+        raise ValueError(f"score matrices must all be (runs, games) of one shape, got {shapes}")
+    if any(s[0] < 2 for s in shapes.values()):
+        raise ValueError(f"a bootstrap over runs needs 2 runs per game or more, got {shapes}")
+
+
+def aggregates(scores: dict[str, np.ndarray]) -> dict[str, dict[str, Estimate]]:
+    """``{method: {"IQM": Estimate, "mean": Estimate}}``, runs resampled within games.
+
+    Examples:
+        >>> import numpy as np
+        >>> x = np.array([[0.0, 0.2, 0.4, 1.0], [0.1, 0.3, 0.5, 0.9]])
+        >>> round(aggregates({"a": x})["a"]["IQM"].value, 3)  # the middle half: 0.2 .. 0.5
+        0.35
+    """
+    _check(scores)
+    library, metrics = _rly()
+
+    def both(x: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+    points, intervals = library.get_interval_estimates(
+        scores, both, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
+    )
+    unit = "runs within games"
+    return {
+        name: {
+            label: Estimate(float(points[name][i]), *map(float, intervals[name][:, i]), unit)
+            for i, label in enumerate(("IQM", "mean"))
+        }
+        for name in scores
+    }
+
+
+def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
+    """``P(X > Y)`` of two ``(runs, games)`` matrices (ties count a half), with its interval.
+
+    Examples:
+        >>> import numpy as np
+        >>> x, y = np.array([[1.0, 0.5], [1.0, 0.5]]), np.array([[0.0, 0.5], [0.0, 0.5]])
+        >>> improvement(x, y).value  # game 1: X always wins, game 2: always a tie
+        0.75
+    """
+    _check({"x": x, "y": y})
+    library, metrics = _rly()
+    points, intervals = library.get_interval_estimates(
+        {"pair": (x, y)},
+        metrics.probability_of_improvement,
+        reps=REPS,
+        confidence_interval_size=LEVEL,
+        random_state=_state(),
+    )
+    low, high = (float(v) for v in np.ravel(intervals["pair"]))
+    return Estimate(float(points["pair"]), low, high, "runs within games, per method")
+
+
+def paired_difference(x: np.ndarray, y: np.ndarray) -> tuple[Estimate, Estimate]:
+    """The mean of ``x - y`` over (seed, game) pairs: (runs within games, games and runs).
+
+    Row k of ``x`` and of ``y`` is seed k: the pairs share their envs' seeds.
+
+    Examples:
+        >>> import numpy as np
+        >>> x = np.array([[0.5, 0.0], [0.5, 0.0]])
+        >>> within, across = paired_difference(x, np.zeros_like(x))
+        >>> (within.value, within.low, within.high)  # no spread within a game
+        (0.25, 0.25, 0.25)
+        >>> across.low < 0.25 < across.high or (across.low, across.high)
+        True
+    """
+    _check({"x": x, "y": y})
+    library, metrics = _rly()
+    diff = {"diff": np.asarray(x, dtype=float) - np.asarray(y, dtype=float)}
+    out = []
+    for task_bootstrap, unit in ((False, "runs within games"), (True, "games and runs")):
+        points, intervals = library.get_interval_estimates(
+            diff,
+            lambda d: np.array([metrics.aggregate_mean(d)]),
+            task_bootstrap=task_bootstrap,
+            reps=REPS,
+            confidence_interval_size=LEVEL,
+            random_state=_state(),
+        )
+        low, high = (float(v) for v in intervals["diff"][:, 0])
+        out.append(Estimate(float(points["diff"][0]), low, high, unit))
+    return out[0], out[1]
+
+
+def profiles(
+    scores: dict[str, np.ndarray], thresholds: np.ndarray
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Performance profiles: per method, the share of runs above each threshold, and its band.
+
+    ``profiles[m][k]`` is the share of ``m``'s runs (over every game) whose score exceeds
+    ``thresholds[k]``, rliable's run-score distribution; ``bands[m]`` is ``(2, K)``, its 95 %
+    band from the stratified bootstrap (runs resampled within games).
+
+    Examples:
+        >>> import numpy as np
+        >>> curve, _ = profiles({"a": np.array([[0.1, 0.9], [0.3, 0.7]])}, np.array([0.5]))
+        >>> curve["a"].tolist()
+        [0.5]
+    """
+    _check(scores)
+    library, _ = _rly()
+    thresholds = np.asarray(thresholds, dtype=float)
+
+    def share_above(x: np.ndarray) -> np.ndarray:
+        return (x[..., None] > thresholds).mean(axis=(0, 1))
+
+    return library.get_interval_estimates(
+        scores, share_above, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
+    )

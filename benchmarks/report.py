@@ -1,0 +1,316 @@
+"""A suite's report: its runs read once, then tables, learning curves and the doc block.
+
+:func:`report` loads every finished run of the suite's cells (:func:`records.load_cells`),
+builds the markdown tables (:func:`tables`: per game and averaged, the final training and eval
+returns, the learning speed, frames to 0.8, frames/s, the paired differences of
+:func:`versus`) and draws the curves (:func:`plot_curves`); :func:`update_doc` puts the tables
+between a doc's markers. Nothing here trains.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import statistics
+from pathlib import Path
+
+from curves import (
+    THRESHOLD,
+    bootstrap_interval,
+    curve_mean,
+    frames_to,
+    max_mean,
+    mean_se,
+    return_at,
+    spread_text,
+    trailing_mean,
+)
+from records import RunRecord, load_cells, run_values
+from suites import MMER_WINDOW, TARGET, early_frames, home
+
+Cells = dict[tuple[str, str], list[RunRecord]]
+
+
+def fmt(ms: tuple[float, float]) -> str:
+    """``"0.42 +- 0.05"`` of a (mean, standard error); the mean alone without an error."""
+    if math.isnan(ms[0]):
+        return "-"
+    return f"{ms[0]:.2f}" if math.isnan(ms[1]) else f"{ms[0]:.2f} +- {ms[1]:.2f}"
+
+
+def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=None) -> str:
+    """The suite's tables (written to ``<out>/<suite>/results.md``) and ``curves.png``.
+
+    Only the runs of ``seeds`` count if given (a shared cell may hold more seeds).
+    """
+    cells = load_cells(out, suite, games, methods, frames, view, seeds)
+    text = tables(suite, games, methods, cells, frames, view)
+    (out / suite).mkdir(parents=True, exist_ok=True)
+    (out / suite / "results.md").write_text(text)
+    plot_curves(cells, games, methods, out / suite / "curves.png", suite)
+    return text
+
+
+def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> str:
+    """The suite's markdown tables from its loaded runs (:func:`records.load_cells`)."""
+    rows, speed, reach, fps = {}, {}, {}, {}
+    for key, runs in cells.items():
+        fps[key] = [r.summary["fps"] for r in runs if r.summary.get("fps")]
+        rows[key] = (
+            mean_se([r.summary["train_return"] for r in runs]),
+            mean_se([r.summary["eval_return"] for r in runs]),
+            len(runs),
+        )
+        speed[key] = mean_se([curve_mean(*r.curve, frames) for r in runs])
+        reach[key] = [(r.name.removeprefix("seed"), frames_to(*r.curve, frames, THRESHOLD))
+                      for r in runs]  # fmt: skip
+
+    # averaged over the games every method has run, so that the means compare the same games
+    common = [g for g in games if all(not math.isnan(rows[g, m][0][0]) for m in methods)]
+
+    def table(title: str, cell, averages: dict[str, object]) -> list[str]:
+        """A markdown table: a row per game of ``cell(game, method)``, then the averages."""
+        lines = [f"### Suite `{suite}`: {title}", "", "| game | " + " | ".join(methods) + " |"]
+        lines.append("|---" * (len(methods) + 1) + "|")
+        for game in games:
+            text = " | ".join(cell(game, m) for m in methods)
+            lines.append(f"| {game.removeprefix('MiniGrid-')} | {text} |")
+        for label, value in averages.items():
+            # each game's mean over seeds, then their mean and standard error over the games
+            means = [fmt(mean_se([value(g, m) for g in common])) if common else "-"
+                     for m in methods]  # fmt: skip
+            lines.append(f"| **mean +- s.e. over the {len(common)} games all ran{label}** | "
+                         + " | ".join(means) + " |")  # fmt: skip
+        return lines
+
+    lines = table(
+        "training return (last 100 episodes) / eval return without the state, "
+        "mean +- s.e. over seeds",
+        lambda g, m: f"{fmt(rows[g, m][0])} / {fmt(rows[g, m][1])} (n={rows[g, m][2]})",
+        {" (train)": lambda g, m: rows[g, m][0][0], " (eval)": lambda g, m: rows[g, m][1][0]},
+    )
+    lines += [""] + table(
+        "learning speed, the mean height of the training-return curve over the budget "
+        "(area under the curve / frames), mean +- s.e. over seeds",
+        lambda g, m: fmt(speed[g, m]),
+        {"": lambda g, m: speed[g, m][0]},
+    )
+
+    def seeds_reach(game: str, method: str) -> str:
+        def one(f: float | None) -> str:
+            return "no log" if f is None else "never" if math.isnan(f) else f"{f / 1e3:.0f}k"
+
+        return ", ".join(f"{s}: {one(f)}" for s, f in reach[game, method]) or "-"
+
+    if early := early_frames(suite, frames):
+        at = {key: mean_se([return_at(*r.curve, early) for r in runs])
+              for key, runs in cells.items()}  # fmt: skip
+        lines += [""] + table(
+            f"training return at {early:,} frames (the curve's height there: the mean return "
+            f"logged in the last {early // 20:,} frames before it), mean +- s.e. over seeds",
+            lambda g, m: fmt(at[g, m]),
+            {"": lambda g, m: at[g, m][0]},
+        )
+    if any(g.startswith("popgym-") for g in games):
+        mmer = {key: mean_se([max_mean(*r.curve, MMER_WINDOW) for r in runs])
+                for key, runs in cells.items()}  # fmt: skip
+        lines += [""] + table(
+            f"MMER, POPGym's max-mean episodic return (the mean training return over each "
+            f"{MMER_WINDOW:,}-frame window, maximized over training), mean +- s.e. over seeds",
+            lambda g, m: fmt(mmer[g, m]),
+            {"": lambda g, m: mmer[g, m][0]},
+        )
+    lines += [""] + table(
+        f"frames until the training-return curve first reaches {THRESHOLD}, per seed "
+        "(seed: frames; never: not within the budget)",
+        seeds_reach,
+        {},
+    )
+    lines += [""] + table(
+        "frames/s of each run (the whole run, as its summary records it; the suite runs "
+        "them two at a time on this 2-core machine), median (min-max) over seeds",
+        lambda g, m: spread_text(fps[g, m]),
+        {},
+    )
+    everything = [spread_text([f for g in games for f in fps[g, m]]) for m in methods]
+    lines.append("| **every run, median (min-max)** | " + " | ".join(everything) + " |")
+    homes = {(m, home(suite, m, frames, view, g)) for m in methods for g in games}
+    shared = sorted(f"`{m}` = `{o}/{lab}`" for m, (o, lab) in homes if o != suite)
+    if shared:
+        lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
+    target = TARGET.get(suite, "dcrl")
+    if target in methods and len(methods) > 1:
+        lines += ["", versus(suite, games, target, methods, cells, frames).rstrip("\n")]
+    return "\n".join(lines) + "\n"
+
+
+def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -> str:
+    """``target`` minus each other method, paired over (game, seed), with 95 % bootstrap intervals.
+
+    Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
+    differences are of the final training and eval returns and of the learning speed (the mean
+    height of the training curve, :func:`curves.curve_mean`), which separates methods that all
+    end at the same return but get there at different speeds, and for an :data:`suites.EARLY`
+    suite of the return at its earlier frame count (:func:`curves.return_at`). The last line
+    counts the games (those every method ran) where ``target``'s mean training return is the
+    highest, within 0.01 of the highest (a tie), or lower.
+    """
+    early = early_frames(suite, frames)
+    runs = {key: {r.name: run_values(r, frames, early) for r in cells[key]}
+            for key in ((g, m) for g in games for m in methods)}  # fmt: skip
+    lines = [
+        f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
+        "mean and 95 % bootstrap interval",
+        "",
+        "| baseline | pairs | games | training return difference | eval return difference "
+        "| learning speed difference |"
+        + (f" return difference at {early:,} frames |" if early else ""),
+        "|---|---|---|---|---|---|" + ("---|" if early else ""),
+    ]
+    for other in (m for m in methods if m != target):
+        diffs = {"train_return": [], "eval_return": [], "speed": []}
+        if early:
+            diffs["early"] = []
+        paired_games = set()
+        for game in games:
+            mine, theirs = runs[game, target], runs[game, other]
+            for seed in sorted(mine.keys() & theirs.keys()):
+                paired_games.add(game)
+                for key, values in diffs.items():
+                    values.append(mine[seed][key] - theirs[seed][key])
+        if not diffs["train_return"]:
+            continue
+        texts = []
+        for values in diffs.values():
+            clean = [v for v in values if not math.isnan(v)]
+            if not clean:  # e.g. runs without training curves
+                texts.append("-")
+                continue
+            low, high = bootstrap_interval(clean)
+            texts.append(f"{statistics.fmean(clean):+.3f} [{low:+.3f}, {high:+.3f}]")
+        lines.append(
+            f"| `{other}` | {len(diffs['train_return'])} | {len(paired_games)} | "
+            + " | ".join(texts) + " |"
+        )  # fmt: skip
+    means = {
+        (g, m): statistics.fmean(r["train_return"] for r in runs[g, m].values())
+        for g in games
+        for m in methods
+        if runs[g, m]
+    }
+    common = [g for g in games if all((g, m) in means for m in methods)]
+    best = tied = 0
+    for game in common:
+        rival = max(means[game, m] for m in methods if m != target)
+        best += means[game, target] > rival + 0.01
+        tied += abs(means[game, target] - rival) <= 0.01
+    lines += [
+        "",
+        f"`{target}` has the highest mean training return in {best} of the {len(common)} games "
+        f"every method ran, ties with the best (within 0.01) in {tied}, and is below the best in "
+        f"{len(common) - best - tied}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def paired(suite: str, games, a: str, b: str, cells: Cells, frames: int) -> str:
+    """``b - a`` per game over the seeds both finished (training and eval return), mean +- s.e."""
+    lines = [
+        f"### `{b}` - `{a}`, paired by seed (training / eval return), mean +- s.e.",
+        "",
+        "| game | seeds | train: " + a + " | train: " + b + " | difference | eval difference "
+        "| mean base beta of " + b + " (saturated at 0 or 1) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    all_diffs = []
+    for game in games:
+        runs_a = {r.name: r for r in cells[game, a]}
+        runs_b = {r.name: r for r in cells[game, b]}
+        pairs = [(runs_a[seed], runs_b[seed]) for seed in sorted(runs_a.keys() & runs_b.keys())]
+        if not pairs:
+            continue
+        train = [(p[0].summary["train_return"], p[1].summary["train_return"]) for p in pairs]
+        evals = [(p[0].summary["eval_return"], p[1].summary["eval_return"]) for p in pairs]
+        train_a, train_b = mean_se([t[0] for t in train]), mean_se([t[1] for t in train])
+        diff = mean_se([t[1] - t[0] for t in train])
+        eval_diff = mean_se([e[1] - e[0] for e in evals])
+        all_diffs += [t[1] - t[0] for t in train]
+        betas = [v for p in pairs for v in p[1].beta]
+        saturated = sum(v in (0.0, 1.0) for v in betas) / max(1, len(betas))
+        beta = f"{statistics.fmean(betas):.2f} ({saturated:.0%})" if betas else "-"
+        lines.append(
+            f"| {game.removeprefix('MiniGrid-')} | {len(pairs)} | {train_a[0]:.2f} | "
+            f"{train_b[0]:.2f} | {diff[0]:+.2f} +- {diff[1]:.2f} | "
+            f"{eval_diff[0]:+.2f} +- {eval_diff[1]:.2f} | {beta} |"
+        )
+    if all_diffs:
+        m, se = mean_se(all_diffs)
+        lines.append(f"| **all pairs** | {len(all_diffs)} | | | {m:+.2f} +- {se:.2f} | | |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(cells: Cells, games, methods, path: Path, suite: str) -> None:
+    """A panel per game: each method's training curve, mean +- s.e. over its seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cols = min(4, len(games))
+    rows = math.ceil(len(games) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False, dpi=100)
+    for ax, game in zip(axes.flat, games, strict=False):
+        for method in methods:
+            runs = [r.curve for r in cells[game, method] if r.steps]
+            if not runs:
+                continue
+            grid = np.linspace(0, min(r[0][-1] for r in runs), 50)
+            ys = np.array([trailing_mean(r[0], r[1], grid, grid[-1] / 20) for r in runs])
+            mean = ys.mean(0)
+            se = ys.std(0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else np.zeros_like(mean)
+            ax.plot(grid, mean, label=method)
+            ax.fill_between(grid, mean - se, mean + se, alpha=0.2)
+        ax.set_title(game.removeprefix("MiniGrid-"), fontsize=9)
+        ax.set_xlabel("frames")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(games) :]:
+        ax.axis("off")
+    axes.flat[0].set_ylabel("training return")
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(
+        f"suite {suite}: training return (mean of the last 5 % of frames), mean +- s.e. over seeds"
+    )
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def split_doc(doc: Path, suite: str) -> tuple[str, str]:
+    """``doc`` up to and including its start marker, and from its end marker on.
+
+    Raises:
+        SystemExit: ``doc`` lacks exactly one ``<!-- suite:NAME -->`` ... ``<!-- /suite:NAME
+            -->`` pair.
+    """
+    start, end = f"<!-- suite:{suite} -->", f"<!-- /suite:{suite} -->"
+    text = doc.read_text() if doc.is_file() else ""
+    if text.count(start) != 1 or text.count(end) != 1 or text.index(start) > text.index(end):
+        raise SystemExit(f"--doc {doc}: needs one '{start}' ... '{end}' pair")
+    head, rest = text.split(start)
+    return head + start, end + rest.split(end, 1)[1]
+
+
+def update_doc(doc: Path, suite: str, table: str, curves: Path) -> None:
+    """Put ``table`` between the ``<!-- suite:NAME -->`` markers of ``doc``; copy the curves.
+
+    The curves go to ``<doc dir>/results/<suite>_curves.png``. The markers must be there (one
+    pair), so a typo cannot write the tables somewhere unseen.
+    """
+    head, tail = split_doc(doc, suite)
+    # the doc has its own section headings: the tables' titles become bold lines
+    body = re.sub(r"^### Suite `[^`]+`: (.*)$", r"**\1**", table.strip(), flags=re.M)
+    doc.write_text(f"{head}\n{body}\n{tail}")
+    (doc.parent / "results").mkdir(exist_ok=True)
+    shutil.copyfile(curves, doc.parent / "results" / f"{suite}_curves.png")

@@ -1,0 +1,405 @@
+"""The reproduction suites: which games, methods, budgets and recipe defaults each one runs.
+
+Definitions only: :mod:`records` says where a suite's runs live, :mod:`report` what is made of
+them, and ``suite.py`` runs and reports them from the command line.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+from torchrl_dcrl.training import a2c_defaults, ppo_defaults
+from torchrl_dcrl.training.sweep import SweepRun
+
+A2C_GAMES = [
+    "MiniGrid-Empty-Random-6x6-v0",
+    "MiniGrid-DoorKey-5x5-v0",
+    "MiniGrid-DoorKey-6x6-v0",
+    "MiniGrid-LavaGapS5-v0",
+    "MiniGrid-SimpleCrossingS9N1-v0",
+    "MiniGrid-KeyCorridorS3R1-v0",
+    "MiniGrid-MemoryS7-v0",
+    "MiniGrid-Unlock-v0",
+]
+PPO_GAMES = [
+    "MiniGrid-DoorKey-6x6-v0",
+    "MiniGrid-KeyCorridorS3R1-v0",
+    "MiniGrid-SimpleCrossingS9N1-v0",
+    "MiniGrid-MemoryS7-v0",
+]
+#: docs/distributed.md's stand-in for the paper's 27 games: four games whose reward depends on
+#: the text mission, which no network here reads (GoToDoor-5x5, GoToObject-6x6-N2, Fetch-5x5-N2,
+#: PutNear-6x6-N2), are replaced by Empty-5x5, Empty-Random-5x5, Dynamic-Obstacles-8x8, MemoryS11
+GAMES_27 = [
+    *A2C_GAMES,
+    "MiniGrid-Empty-8x8-v0",
+    "MiniGrid-DoorKey-8x8-v0",
+    "MiniGrid-LavaGapS6-v0",
+    "MiniGrid-LavaGapS7-v0",
+    "MiniGrid-SimpleCrossingS9N2-v0",
+    "MiniGrid-LavaCrossingS9N1-v0",
+    "MiniGrid-KeyCorridorS3R2-v0",
+    "MiniGrid-MemoryS9-v0",
+    "MiniGrid-UnlockPickup-v0",
+    "MiniGrid-FourRooms-v0",
+    "MiniGrid-MultiRoom-N2-S4-v0",
+    "MiniGrid-RedBlueDoors-6x6-v0",
+    "MiniGrid-Dynamic-Obstacles-5x5-v0",
+    "MiniGrid-DistShift1-v0",
+    "MiniGrid-ObstructedMaze-1Dl-v0",
+    "MiniGrid-Empty-5x5-v0",
+    "MiniGrid-Empty-Random-5x5-v0",
+    "MiniGrid-Dynamic-Obstacles-8x8-v0",
+    "MiniGrid-MemoryS11-v0",
+]
+#: POPGym at Easy (issue 18): the four the issue names (StatelessCartPole is POPGym 1.0.7's
+#: PositionOnlyCartPole), then RepeatFirst and VelocityOnlyCartpole, which the POPGym paper's
+#: recurrent (GRU, LSTM) baselines learn (Morad et al., 2023, appendix tables), then two spares,
+#: NoisyPositionOnlyCartPole and MultiarmedBandit; ``--suite popgym_probe`` runs the recurrent
+#: baseline on each (one seed) and the suite takes six of them
+POPGYM_CANDIDATES = [
+    "popgym-RepeatPreviousEasy-v0",
+    "popgym-CountRecallEasy-v0",
+    "popgym-AutoencodeEasy-v0",
+    "popgym-PositionOnlyCartPoleEasy-v0",
+    "popgym-RepeatFirstEasy-v0",
+    "popgym-VelocityOnlyCartpoleEasy-v0",
+    "popgym-NoisyPositionOnlyCartPoleEasy-v0",
+    "popgym-MultiarmedBanditEasy-v0",
+]
+#: the popgym suite's envs, chosen by ``popgym_probe`` (seed 0, 1e6 frames, popgym_defaults,
+#: commit 399000f; MMER): the four the issue names, RepeatPrevious (1.00) and PositionOnlyCartPole
+#: (1.00), solved, CountRecall (-0.20, from -0.93) and Autoencode (-0.42, from -0.52), learned in
+#: part, and the two spares with room left, NoisyPositionOnlyCartPole (0.63) and MultiarmedBandit
+#: (0.51). RepeatFirst and VelocityOnlyCartpole (1.00 each, 0.8 reached by 120k frames) are left
+#: out: solved as early as their siblings RepeatPrevious and PositionOnlyCartPole, they could show
+#: a difference in speed only, on the same kind of memory
+POPGYM_GAMES = [
+    "popgym-RepeatPreviousEasy-v0",
+    "popgym-CountRecallEasy-v0",
+    "popgym-AutoencodeEasy-v0",
+    "popgym-PositionOnlyCartPoleEasy-v0",
+    "popgym-NoisyPositionOnlyCartPoleEasy-v0",
+    "popgym-MultiarmedBanditEasy-v0",
+]
+
+
+def popgym_defaults(**overrides: object) -> dict[str, object]:
+    """The PPO recipe's defaults with the advantage standardized per minibatch (CleanRL's, SB3's).
+
+    POPGym scales every episode's return into [-1, 1], so a step pays about 1/length: against
+    advantages that small, the entropy bonus of 0.01 (set for MiniGrid's terminal reward of ~1)
+    keeps the policy near uniform. Standardized advantages give the bonus the same weight
+    whatever the reward's scale. Measured (docs/results.md, POPGym; recurrent, seed 0, one
+    change each): CountRecall's MMER is -0.84 over 5e5 frames at the defaults, -0.84 with
+    128-step BPTT slices, -0.47 without the bonus and -0.45 standardized; over 1e6 frames
+    without the bonus RepeatPrevious solves the task (MMER 1.00) and then collapses to a
+    deterministic wrong policy (-0.51 at the end, entropy 0.00), standardized it holds 0.94 or
+    more from 2e5 frames on and ends at 1.00.
+    """
+    return ppo_defaults(**{"normalize_advantage": True, **overrides})
+
+
+#: MiniWorld candidates (issue 18): WallGap (the paper's) and the tasks a recurrent PPO agent can
+#: plausibly learn in a few 1e5 frames; ``--suite miniworld_probe`` runs the recurrent baseline on
+#: each, and the suite takes WallGap and the three it learns best
+MINIWORLD_CANDIDATES = [
+    "MiniWorld-WallGap-v0",
+    "MiniWorld-Hallway-v0",
+    "MiniWorld-OneRoom-v0",
+    "MiniWorld-TMazeLeft-v0",
+    "MiniWorld-YMazeLeft-v0",
+    "MiniWorld-FourRooms-v0",
+]
+#: MiniWorld at this machine's scale: a quarter of MiniWorld's 60x80 pixels. Measured on a quiet
+#: machine (benchmarks/miniworld_throughput.py, commit 3c0246d; WallGap, top view, PPO, 16 envs):
+#: one run on one thread trains at 160 (dcrl) to 214 (recurrent) frames/s, two side by side at
+#: 407-548 together, one run with two collector workers at 215-271: the suites run two at once
+MINIWORLD_INPUT = {"obs_size": "30x40", "miniworld_state": "top_view"}
+#: issue 18's budget, about 6 core-hours for the 42 runs at ~480 frames/s on 2 cores: 120k frames
+#: each (about 9 min of wall time per pair of runs)
+MINIWORLD_FRAMES = 120_000
+#: the miniworld suite's tasks: WallGap and the three candidates the recurrent baseline learns
+#: fastest in ``miniworld_probe`` (seed 0, 120k frames, commit a84c6e6; learning speed, the mean
+#: height of the training curve): Hallway 0.85 and OneRoom 0.79 (both learned, training return
+#: 0.95 and 0.90), FourRooms 0.15 (partly, 0.23); TMazeLeft (0.04) and YMazeLeft (0.03) are not
+#: learned at all. WallGap, the paper's task, is kept although the probe barely learns it (0.07)
+MINIWORLD_GAMES = [
+    "MiniWorld-WallGap-v0",
+    "MiniWorld-Hallway-v0",
+    "MiniWorld-OneRoom-v0",
+    "MiniWorld-FourRooms-v0",
+]
+#: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
+#: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
+MMER_WINDOW = 65_536
+#: suites whose runs are also read at an earlier frame count: the paper's PPO table has a
+#: 1e5-frame column beside its 1e6 one, answered here from the same 5e5-frame runs
+EARLY = {"paper_ppo": 100_000, "ppo": 100_000}
+DEFAULT_VIEW = 3
+BETAS = {"beta1-5": 0.2, "beta1-3": 1 / 3, "beta1-2": 0.5, "beta2-3": 2 / 3, "beta4-5": 0.8}
+
+#: the paper's input: the image alone (the DCRL authors' networks never read MiniGrid's heading)
+IMAGE_ONLY = {"observation_keys": "observation"}
+A2C_METHODS = {
+    **{a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
+    # issue 7: the adaptive beta against the constant 1/2 of "dcrl", same seeds/frames
+    "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+}
+ABLATIONS = {
+    **{n: {"algo": "dcrl", "beta": b} for n, b in BETAS.items()},
+    "dcrl_noclip": {"algo": "dcrl_noclip"},
+    "dcrl_state": {"algo": "dcrl_state"},
+    "dcrl_adaptive": {"algo": "dcrl", "beta_schedule": "adaptive"},
+    "std_critic_only": {"algo": "recurrent"},
+    "orc_critic_only": {"algo": "uaac"},
+}
+
+
+def image_only(methods: dict[str, dict]) -> dict[str, dict]:
+    """``methods`` with every network reading the image only, as in the paper."""
+    return {name: {**overrides, **IMAGE_ONLY} for name, overrides in methods.items()}
+
+
+class Suite(NamedTuple):
+    """One reproduction suite: a recipe's defaults, a budget, games, and methods to run."""
+
+    #: the recipe's defaults (``a2c_defaults``, ``ppo_defaults``, :func:`popgym_defaults`)
+    defaults: Callable[..., dict[str, object]]
+    #: frames per run
+    frames: int
+    games: list[str]
+    #: method name -> config overrides (``algo`` and any other field)
+    methods: dict[str, dict[str, object]]
+
+
+#: issue 31's tuning budget, the same for every method: the four input conditionings that cross
+#: the two parts of the input fix (docs/algorithm.md, decision 14): integer codes scaled to
+#: [0, 1] or fed raw, and every encoder's embedding with or without its LayerNorm. scale_layer is
+#: the recipes' default, raw_none the DCRL authors' networks
+CONDITIONINGS = {
+    "scale_layer": {"grid_coding": "scale", "embedding_norm": "layer"},
+    "scale_none": {"grid_coding": "scale", "embedding_norm": "none"},
+    "raw_layer": {"grid_coding": "raw", "embedding_norm": "layer"},
+    "raw_none": {"grid_coding": "raw", "embedding_norm": "none"},
+}
+#: the methods of the paper's A2C protocol (paper_a2c without the adaptive beta, a DCRL variant)
+TUNED_METHODS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")
+#: the games each method's conditioning is chosen on: three of paper_27's where some method
+#: learns at 1e5 frames and DCRL leads (docs/results/paper_27.md), so that the choice gives the
+#: baselines their best chance where they lose; the other 24 games (DistShift1, the other game
+#: that carries DCRL's margin, among them) confirm the choice
+TUNING_GAMES = [
+    "MiniGrid-DoorKey-5x5-v0",
+    "MiniGrid-LavaGapS6-v0",
+    "MiniGrid-MultiRoom-N2-S4-v0",
+]
+
+
+#: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
+#: image only; the others observe the heading too
+SUITES = {
+    "paper_a2c": Suite(a2c_defaults, 100_000, A2C_GAMES, image_only(A2C_METHODS)),
+    "paper_27": Suite(
+        a2c_defaults,
+        100_000,
+        GAMES_27,
+        image_only({a: {"algo": a} for a in ("recurrent", "aac", "uaac", "dcrl")}),
+    ),
+    # two games of paper_a2c that the state-reading methods learn at 1e5 frames without all
+    # saturating: DoorKey-5x5 (returns 0.1-0.93 across methods and seeds) and LavaGapS5 (every
+    # method ends near 0.91 but learning speeds differ by up to 0.12); the other six are
+    # either solved by all early (Empty-Random-6x6) or by none (docs/results.md, paper_a2c)
+    "paper_ablation": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        image_only(ABLATIONS),
+    ),
+    # the one-change check of the post-fix result: the same runs as paper_a2c's on two games,
+    # with the networks of before the input fix (raw codes, no LayerNorm, one global clip)
+    "paper_authors_nets": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        {
+            name: {
+                **overrides,
+                "grid_coding": "raw",
+                "embedding_norm": "none",
+                "grad_clip": "global",
+            }
+            for name, overrides in image_only(
+                {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "dcrl")}
+            ).items()
+        },
+    ),
+    "paper_ppo": Suite(
+        ppo_defaults,
+        500_000,
+        PPO_GAMES,
+        image_only({a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")}),
+    ),
+    # issue 18: the recurrent baseline alone, one seed, to choose the suites' envs
+    "popgym_probe": Suite(
+        popgym_defaults,
+        1_000_000,
+        POPGYM_CANDIDATES,
+        {"recurrent": {"algo": "recurrent"}},
+    ),
+    # ... the same probe at the PPO recipe's own defaults (raw advantages), run first
+    "popgym_probe_entropy": Suite(
+        ppo_defaults,
+        1_000_000,
+        POPGYM_CANDIDATES,
+        {"recurrent": {"algo": "recurrent"}},
+    ),
+    "popgym": Suite(
+        popgym_defaults,
+        1_000_000,
+        POPGYM_GAMES,
+        {a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")},
+    ),
+    "miniworld_probe": Suite(
+        ppo_defaults,
+        MINIWORLD_FRAMES,
+        MINIWORLD_CANDIDATES,
+        {"recurrent": {"algo": "recurrent", **MINIWORLD_INPUT}},
+    ),
+    # issue 18 item 1: the oracle critic reads the overhead view (the paper's state)
+    "miniworld": Suite(
+        ppo_defaults,
+        MINIWORLD_FRAMES,
+        MINIWORLD_GAMES,
+        {a: {"algo": a, **MINIWORLD_INPUT} for a in ("recurrent", "uaac", "dcrl")},
+    ),
+    # ... and on WallGap the agent's and objects' poses instead (the recurrent cell is the same
+    # run as miniworld's: it reads no state)
+    "miniworld_vector": Suite(
+        ppo_defaults,
+        MINIWORLD_FRAMES,
+        ["MiniWorld-WallGap-v0"],
+        {
+            "recurrent": {"algo": "recurrent", **MINIWORLD_INPUT},
+            **{
+                f"{a}_vector": {"algo": a, **MINIWORLD_INPUT, "miniworld_state": "vector"}
+                for a in ("uaac", "dcrl")
+            },
+        },
+    ),
+    "a2c": Suite(
+        a2c_defaults,
+        100_000,
+        A2C_GAMES,
+        A2C_METHODS,
+    ),
+    "ppo": Suite(
+        ppo_defaults,
+        500_000,
+        PPO_GAMES,
+        {a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")},
+    ),
+    # issue 31: each method under each conditioning, to choose each method's own
+    "paper_tuning": Suite(
+        a2c_defaults,
+        100_000,
+        TUNING_GAMES,
+        image_only(
+            {f"{a}-{c}": {"algo": a, **o} for a in TUNED_METHODS for c, o in CONDITIONINGS.items()}
+        ),
+    ),
+    # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
+    # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
+    "recheck": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
+    ),
+    # two games of the A2C suite that some method learns at 1e5 frames (an ablation on a game
+    # nobody learns, such as Unlock, measures nothing); see docs/results.md
+    "ablation": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"],
+        ABLATIONS,
+    ),
+}
+
+#: cells that are the same run as another suite's (same recipe, budget, view and config): at the
+#: suites' own budget and view they are run and read there, not run twice
+_ABLATION_SHARED = {
+    "beta1-2": "dcrl",
+    "dcrl_adaptive": "dcrl_adaptive",
+    "std_critic_only": "recurrent",
+    "orc_critic_only": "uaac",
+}
+#: ... and only for the games the other suite runs (paper_27 holds paper_a2c's 8 games)
+SHARED = {
+    "ablation": {m: ("a2c", o) for m, o in _ABLATION_SHARED.items()},
+    "paper_ablation": {m: ("paper_a2c", o) for m, o in _ABLATION_SHARED.items()},
+    "paper_27": {m: ("paper_a2c", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
+    # the default conditioning's cells are paper_27's (and paper_a2c's) runs
+    "paper_tuning": {
+        **{f"{m}-scale_layer": ("paper_27", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
+        "oracle_guiding-scale_layer": ("paper_a2c", "oracle_guiding"),
+    },
+    "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
+    # the probes are the recurrent cells' seed 0 on the envs the suites keep
+    "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
+    "popgym": {"recurrent": ("popgym_probe", "recurrent")},
+}
+#: the method each suite's paired table compares the others with (default: ``dcrl``); the
+#: ablations compare every variant with the paper's DCRL, beta 1/2
+TARGET = {"ablation": "beta1-2", "paper_ablation": "beta1-2"}
+
+
+#: what benchmarks/inside.py shows of each cell: column -> the training scalar it averages
+
+
+def early_frames(suite: str, frames: int) -> int | None:
+    """The :data:`EARLY` frame count the suite's runs are also read at, if below ``frames``."""
+    early = EARLY.get(suite)
+    return early if early and early < frames else None
+
+
+def home(suite: str, method: str, frames: int, view: int, game: str) -> tuple[str, str]:
+    """The (suite, method) whose directory holds ``method``'s runs of ``suite`` on ``game``.
+
+    A :data:`SHARED` cell lives in the other suite's tree when both are run at their own budget
+    and view and the other suite runs ``game`` (the runs are then identical); otherwise it is
+    run in its own. Shares are followed to the end of a chain (``miniworld_vector``'s recurrent
+    is ``miniworld``'s, which is ``miniworld_probe``'s).
+    """
+    seen = {(suite, method)}
+    while True:
+        other = SHARED.get(suite, {}).get(method)
+        if not other or view != DEFAULT_VIEW:
+            return suite, method
+        mine, theirs = SUITES[suite], SUITES[other[0]]
+        if not (mine.defaults is theirs.defaults and mine.frames == theirs.frames == frames):
+            return suite, method
+        if game not in theirs.games:
+            return suite, method
+        if other in seen:
+            raise ValueError(f"SHARED has a cycle through {other}")
+        seen.add(other)
+        suite, method = other
+
+
+def runs_of(suite: str, games, methods, seeds, frames: int, view: int) -> list[SweepRun]:
+    """The suite's cells as sweep runs, named ``<suite>/<game>/<method>/seed<k>``.
+
+    A shared cell (see :func:`home`) is named after the suite and method it is run in. Seeds
+    come first in the order, so a partial suite covers every game.
+    """
+    overrides = SUITES[suite].methods
+    runs = []
+    for seed in seeds:
+        for game in games:
+            for m in methods:
+                owner, label = home(suite, m, frames, view, game)
+                extra = tuple((k, v) for k, v in overrides[m].items() if k != "algo")
+                runs.append(SweepRun(game, overrides[m]["algo"], seed, extra, label, owner))
+    return runs
