@@ -1,0 +1,114 @@
+"""Every logged scalar of a few small training runs: the behaviour a refactor must keep.
+
+``python tests/behaviour.py`` writes ``tests/golden/behaviour.json``: for each case of
+:data:`CASES` (and a run stopped and resumed), every training scalar the loop logs at every
+update (times and frames/s aside) and the summary's returns, with the CPU they were computed
+on. ``tests/test_behaviour.py`` runs the same cases and compares. Floating point differs
+between CPUs (another vector unit sums in another order, and a few hundred updates later two
+runs of one seed part: docs/results.md), so the comparison is exact on the CPU the file was
+written on and to 1e-5 elsewhere.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from pathlib import Path
+
+import torch
+
+from torchrl_dcrl.training import TrainConfig, a2c_defaults, ppo_defaults, train
+from torchrl_dcrl.training.plotting import read_scalar
+
+GOLDEN = Path(__file__).parent / "golden" / "behaviour.json"
+SMALL = {
+    "env": "MiniGrid-Empty-Random-5x5-v0",
+    "num_envs": 4,
+    "hidden_size": 16,
+    "eval_episodes": 3,
+    "progress": False,
+    "agent_view_size": 3,
+    "seed": 3,
+    "threads": 1,
+}
+PPO = {**ppo_defaults(), **SMALL, "steps_per_env": 32, "sequence_length": 8,
+       "minibatch_size": 64, "epochs": 2, "total_frames": 512}  # fmt: skip
+A2C = {**a2c_defaults(), **SMALL, "total_frames": 512}
+#: case -> config: the paper's method and its baselines under both objectives
+CASES = {
+    "dcrl_ppo": {**PPO, "algo": "dcrl"},
+    "dcrl_a2c": {**A2C, "algo": "dcrl"},
+    "uaac_ppo": {**PPO, "algo": "uaac"},
+    "oracle_guiding_a2c": {**A2C, "algo": "oracle_guiding"},
+    "dcrl_adaptive_ppo": {**PPO, "algo": "dcrl", "beta_schedule": "adaptive"},
+}
+#: scalars that measure the machine, not the run
+UNTIMED = ("fps",)
+
+
+def cpu() -> str:
+    """What decides the floating-point results: the processor and the vector unit torch uses."""
+    model = platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [x for x in cpuinfo.read_text().splitlines() if x.startswith("model name")]
+        model = names[0].split(":", 1)[1].strip() if names else model
+    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
+
+
+def scalars(log_dir: Path) -> dict[str, list[list[float]]]:
+    """Every training scalar of a run: ``{name: [[frames, value], ...]}``."""
+    root = log_dir / "metrics" / "scalars"
+    out = {}
+    for path in sorted((root / "train").glob("*.csv")):
+        if path.stem in UNTIMED:
+            continue
+        steps, values = read_scalar(root, f"train/{path.stem}")
+        out[path.stem] = [[s, v] for s, v in zip(steps, values, strict=True)]
+    return out
+
+
+def outcome(summary: dict) -> dict[str, float]:
+    """The summary's numbers that the training and the evaluation decide."""
+    keys = ("frames", "updates", "train_return", "train_length", "eval_return",
+            "eval_success_rate", "eval_length")  # fmt: skip
+    return {k: summary[k] for k in keys}
+
+
+def run_case(config: dict, log_dir: Path) -> dict:
+    """Train one case and return what the golden file holds of it."""
+    summary = train(TrainConfig(**config, log_dir=str(log_dir)).validate())
+    return {"scalars": scalars(log_dir), "summary": outcome(summary)}
+
+
+def run_resumed(log_dir: Path) -> dict:
+    """DCRL PPO stopped after 2 of its 4 updates, then resumed to the end."""
+    config = {**CASES["dcrl_ppo"], "checkpoint_every": 1}
+    train(TrainConfig(**{**config, "total_frames": 256}, log_dir=str(log_dir)).validate())
+    resumed = TrainConfig(**config, log_dir=str(log_dir), resume=str(log_dir))
+    resumed.explicit = {"total_frames"}
+    summary = train(resumed.validate())
+    return {"scalars": scalars(log_dir), "summary": outcome(summary)}
+
+
+def record_all(root: Path) -> dict:
+    """Every case, and the resumed run, under ``root``."""
+    out = {name: run_case(config, root / name) for name, config in CASES.items()}
+    out["dcrl_ppo_resumed"] = run_resumed(root / "dcrl_ppo_resumed")
+    return out
+
+
+def main() -> None:
+    import tempfile
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        cases = record_all(Path(tmp))
+    GOLDEN.parent.mkdir(exist_ok=True)
+    GOLDEN.write_text(json.dumps({"cpu": cpu(), "cases": cases}, indent=1) + "\n")
+    print(f"wrote {GOLDEN} ({cpu()}): {', '.join(cases)}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
