@@ -35,8 +35,12 @@ LEVEL = 0.95
 
 
 def _rly():
+    import warnings
+
     from rliable import library, metrics
 
+    # arch (under rliable) warns that its RandomState argument will go; rliable passes one
+    warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
     return library, metrics
 
 
@@ -111,8 +115,29 @@ def aggregates(scores: dict[str, np.ndarray]) -> dict[str, dict[str, Estimate]]:
     }
 
 
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """``P(X > Y)`` averaged over the games, ties counting a half: rliable's metric, vectorized.
+
+    ``rliable.metrics.probability_of_improvement`` computes the same (a Mann-Whitney U per
+    game, divided by the pairs) with one scipy call per game; inside a bootstrap of 10,000
+    resamples of 27 games that took five minutes here, this takes a second. A test checks the
+    two agree.
+
+    Examples:
+        >>> import numpy as np
+        >>> probability_of_improvement(np.array([[1.0], [2.0]]), np.array([[0.0], [2.0]]))
+        0.625
+    """
+    wins = x[:, None, :] > y[None, :, :]  # [runs of x, runs of y, games]
+    ties = x[:, None, :] == y[None, :, :]
+    return float((wins + 0.5 * ties).mean(axis=(0, 1)).mean())
+
+
 def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
     """``P(X > Y)`` of two ``(runs, games)`` matrices (ties count a half), with its interval.
+
+    The interval is rliable's stratified bootstrap, each method's runs resampled within each
+    game independently (``StratifiedIndependentBootstrap``).
 
     Examples:
         >>> import numpy as np
@@ -121,10 +146,10 @@ def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
         0.75
     """
     _check({"x": x, "y": y})
-    library, metrics = _rly()
+    library, _ = _rly()
     points, intervals = library.get_interval_estimates(
-        {"pair": (x, y)},
-        metrics.probability_of_improvement,
+        {"pair": (np.asarray(x, dtype=float), np.asarray(y, dtype=float))},
+        probability_of_improvement,
         reps=REPS,
         confidence_interval_size=LEVEL,
         random_state=_state(),

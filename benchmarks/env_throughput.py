@@ -22,7 +22,7 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import RandomPolicy
 
 from torchrl_dcrl.envs import make_env
-from torchrl_dcrl.envs.minigrid import _make_single
+from torchrl_dcrl.envs.minigrid import make_single_minigrid
 
 
 def plain(env_id: str, num_envs: int, view: int, steps: int) -> float:
@@ -30,7 +30,7 @@ def plain(env_id: str, num_envs: int, view: int, steps: int) -> float:
 
 
 def raw(env_id: str, num_envs: int, view: int, steps: int) -> float:
-    return _vector_rate(lambda: _make_single(env_id, view, None), num_envs, steps)
+    return _vector_rate(lambda: make_single_minigrid(env_id, view, None), num_envs, steps)
 
 
 def _vector_rate(make, num_envs: int, steps: int) -> float:

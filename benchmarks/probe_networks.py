@@ -40,7 +40,8 @@ from torchrl.modules import LSTMModule
 
 from torchrl_dcrl.modules import ObservationEncoder
 from torchrl_dcrl.training import a2c_defaults, parse_args, ppo_defaults
-from torchrl_dcrl.training.loop import collect, finish, learn, log, setup, watch_health
+from torchrl_dcrl.training.logs import log_update
+from torchrl_dcrl.training.loop import collect, finish, learn, setup
 
 #: a sigmoid gate beyond this |pre-activation| is saturated (slope below 0.045)
 GATE_SATURATION = 3.0
@@ -154,9 +155,11 @@ def main() -> None:
                     shown = " ".join(f"{k} {v:.3g}" for k, v in stats.items())
                     print(f"{rows[-1]['frames']:>7} {name:>8}: {shown}", flush=True)
         metrics = learn(run, batch)
-        watch_health(run, batch, metrics)
-        state.wall_s = max(state.wall_s, 1e-9)
-        log(run, batch, metrics, returns, lengths)
+        metrics, _ = run.health.observe(
+            batch, metrics, updates=state.updates, frames=state.frames,
+            total_frames=run.config.total_frames,
+        )  # fmt: skip
+        log_update(run.logger, metrics, state.frames, 1.0, returns, lengths)
     summary = finish(run)
     with open(Path(run.log_dir) / "probe.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))

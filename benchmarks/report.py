@@ -15,9 +15,10 @@ import shutil
 import statistics
 from pathlib import Path
 
+import numpy as np
+from aggregate import Estimate, aggregates, improvement, paired_difference, profiles
 from curves import (
     THRESHOLD,
-    bootstrap_interval,
     curve_mean,
     frames_to,
     max_mean,
@@ -26,7 +27,7 @@ from curves import (
     spread_text,
     trailing_mean,
 )
-from records import RunRecord, load_cells, run_values
+from records import RunRecord, load_cells
 from suites import MMER_WINDOW, TARGET, early_frames, home
 
 Cells = dict[tuple[str, str], list[RunRecord]]
@@ -49,6 +50,8 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=
     (out / suite).mkdir(parents=True, exist_ok=True)
     (out / suite / "results.md").write_text(text)
     plot_curves(cells, games, methods, out / suite / "curves.png", suite)
+    (out / suite / "profiles.png").unlink(missing_ok=True)
+    plot_profiles(cells, games, methods, out / suite / "profiles.png", suite)
     return text
 
 
@@ -142,62 +145,105 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
     target = TARGET.get(suite, "dcrl")
     if target in methods and len(methods) > 1:
         lines += ["", versus(suite, games, target, methods, cells, frames).rstrip("\n")]
+    if table := aggregate_table(suite, games, methods, cells, frames):
+        lines += ["", table.rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
-def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -> str:
-    """``target`` minus each other method, paired over (game, seed), with 95 % bootstrap intervals.
+def common_seeds(cells: Cells, games, methods) -> list[int]:
+    """The seeds every one of ``methods`` finished on every one of ``games``, in order."""
+    found = [{r.seed for r in cells[g, m]} for g in games for m in methods]
+    return sorted(set.intersection(*found)) if found else []
 
-    Every (game, seed) pair both finished counts once; the interval resamples those pairs. The
-    differences are of the final training and eval returns and of the learning speed (the mean
-    height of the training curve, :func:`curves.curve_mean`), which separates methods that all
-    end at the same return but get there at different speeds, and for an :data:`suites.EARLY`
-    suite of the return at its earlier frame count (:func:`curves.return_at`). The last line
-    counts the games (those every method ran) where ``target``'s mean training return is the
-    highest, within 0.01 of the highest (a tie), or lower.
+
+def score_matrix(cells: Cells, games, method: str, seeds, value) -> np.ndarray:
+    """``(seeds, games)``: ``value(run)`` of ``method``'s run of each seed on each game."""
+    by_seed = {g: {r.seed: r for r in cells[g, method]} for g in games}
+    return np.array([[value(by_seed[g][s]) for g in games] for s in seeds], dtype=float)
+
+
+def _estimate(estimate: Estimate | None) -> str:
+    return "-" if estimate is None or math.isnan(estimate.value) else estimate.text()
+
+
+def metrics_of(suite: str, frames: int) -> dict[str, object]:
+    """What the paired comparisons compare: name -> the value of a loaded run."""
+    metrics = {
+        "training return": lambda r: r.summary["train_return"],
+        "eval return": lambda r: r.summary["eval_return"],
+        "learning speed": lambda r: r.speed(frames),
+    }
+    if early := early_frames(suite, frames):
+        metrics[f"return at {early:,} frames"] = lambda r: return_at(*r.curve, early)
+    return metrics
+
+
+def compare(cells: Cells, games, target: str, other: str, suite: str, frames: int) -> dict:
+    """``target`` against ``other`` on every metric of :func:`metrics_of`, with rliable.
+
+    Over the seeds both finished on every game (:func:`common_seeds`): the paired difference
+    of each metric with runs resampled within games and with games and runs resampled, and
+    ``P(target > other)`` of the training return. A metric some run lacks (NaN) has None.
     """
-    early = early_frames(suite, frames)
-    runs = {key: {r.name: run_values(r, frames, early) for r in cells[key]}
-            for key in ((g, m) for g in games for m in methods)}  # fmt: skip
-    lines = [
-        f"### Suite `{suite}`: `{target}` minus each baseline, paired over (game, seed), "
-        "mean and 95 % bootstrap interval",
-        "",
-        "| baseline | pairs | games | training return difference | eval return difference "
-        "| learning speed difference |"
-        + (f" return difference at {early:,} frames |" if early else ""),
-        "|---|---|---|---|---|---|" + ("---|" if early else ""),
-    ]
-    for other in (m for m in methods if m != target):
-        diffs = {"train_return": [], "eval_return": [], "speed": []}
-        if early:
-            diffs["early"] = []
-        paired_games = set()
-        for game in games:
-            mine, theirs = runs[game, target], runs[game, other]
-            for seed in sorted(mine.keys() & theirs.keys()):
-                paired_games.add(game)
-                for key, values in diffs.items():
-                    values.append(mine[seed][key] - theirs[seed][key])
-        if not diffs["train_return"]:
+    seeds = common_seeds(cells, games, [target, other])
+    out = {"seeds": len(seeds), "games": len(games), "improvement": None, "differences": {}}
+    if len(seeds) < 2:
+        return out
+    for name, value in metrics_of(suite, frames).items():
+        x, y = (score_matrix(cells, games, m, seeds, value) for m in (target, other))
+        if np.isnan(x).any() or np.isnan(y).any():
+            out["differences"][name] = (None, None)
             continue
-        texts = []
-        for values in diffs.values():
-            clean = [v for v in values if not math.isnan(v)]
-            if not clean:  # e.g. runs without training curves
-                texts.append("-")
-                continue
-            low, high = bootstrap_interval(clean)
-            texts.append(f"{statistics.fmean(clean):+.3f} [{low:+.3f}, {high:+.3f}]")
+        out["differences"][name] = paired_difference(x, y)
+        if name == "training return":
+            out["improvement"] = improvement(x, y)
+    return out
+
+
+def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -> str:
+    """``target`` against each other method: rliable's paired differences and P(improvement).
+
+    Every (game, seed) pair both finished counts once, over the seeds both finished on every
+    game. For each baseline: ``P(target > baseline)`` of the final training return (runs
+    resampled within games, per method), the mean difference of the final training return
+    with runs resampled within games and with games and runs resampled (the verdict reads the
+    latter: better or worse when its 95 % interval excludes 0, level otherwise), and the
+    differences of the eval return, the learning speed (the mean height of the training
+    curve) and, for an :data:`suites.EARLY` suite, the return at its earlier frame count, each
+    with games and runs resampled. The last line counts the games (those every method ran)
+    where ``target``'s mean training return is the highest, within 0.01 of the highest (a
+    tie), or lower.
+    """
+    others = [m for m in methods if m != target]
+    names = list(metrics_of(suite, frames))
+    lines = [
+        f"### Suite `{suite}`: `{target}` against each baseline, paired over (game, seed): "
+        "rliable's 95 % stratified-bootstrap intervals, the resampling unit named",
+        "",
+        f"| baseline | seeds x games | P(`{target}` > baseline), training return, runs within "
+        "games | training return difference, runs within games | training return difference, "
+        "games and runs | verdict | "
+        + " | ".join(f"{n} difference, games and runs" for n in names[1:])
+        + " |",
+        "|---" * (6 + len(names) - 1) + "|",
+    ]
+    for other in others:
+        found = compare(cells, games, target, other, suite, frames)
+        if found["seeds"] < 2:
+            continue
+        within, across = found["differences"]["training return"]
+        verdict = across.verdict if across is not None else "-"
+        rest = [_estimate(found["differences"][n][1]) for n in names[1:]]
         lines.append(
-            f"| `{other}` | {len(diffs['train_return'])} | {len(paired_games)} | "
-            + " | ".join(texts) + " |"
-        )  # fmt: skip
+            f"| `{other}` | {found['seeds']} x {found['games']} | "
+            f"{_estimate(found['improvement'])} | {_estimate(within)} | {_estimate(across)} | "
+            f"{verdict} | " + " | ".join(rest) + " |"
+        )
     means = {
-        (g, m): statistics.fmean(r["train_return"] for r in runs[g, m].values())
+        (g, m): statistics.fmean(r.summary["train_return"] for r in cells[g, m])
         for g in games
         for m in methods
-        if runs[g, m]
+        if cells[g, m]
     }
     common = [g for g in games if all((g, m) in means for m in methods)]
     best = tied = 0
@@ -212,6 +258,69 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         f"{len(common) - best - tied}.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def aggregate_table(suite: str, games, methods, cells: Cells, frames: int) -> str:
+    """Each method's IQM and mean over all runs of all games, as rliable reports them."""
+    seeds = common_seeds(cells, games, methods)
+    if len(seeds) < 2:
+        return ""
+    values = metrics_of(suite, frames)
+    returns = {m: score_matrix(cells, games, m, seeds, values["training return"]) for m in methods}
+    speeds = {m: score_matrix(cells, games, m, seeds, values["learning speed"]) for m in methods}
+    if any(np.isnan(x).any() for x in (*returns.values(), *speeds.values())):
+        return ""
+    of_returns, of_speeds = aggregates(returns), aggregates(speeds)
+    lines = [
+        f"### Suite `{suite}`: over its games, the IQM (interquartile mean) and the mean of "
+        f"every run's final training return, and the IQM of the learning speed: rliable's 95 % "
+        f"stratified-bootstrap intervals, runs resampled within games ({len(seeds)} seeds x "
+        f"{len(games)} games)",
+        "",
+        "| method | training return, IQM | training return, mean | learning speed, IQM |",
+        "|---|---|---|---|",
+    ]
+    for m in methods:
+        iqm, mean = of_returns[m]["IQM"], of_returns[m]["mean"]
+        lines.append(
+            f"| {m} | {iqm.text(2, False)} | {mean.text(2, False)} | "
+            f"{of_speeds[m]['IQM'].text(2, False)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_profiles(cells: Cells, games, methods, path: Path, suite: str) -> bool:
+    """Performance profiles of the final training return (rliable), with 95 % bands."""
+    seeds = common_seeds(cells, games, methods)
+    if len(seeds) < 2:
+        return False
+    scores = {m: score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
+              for m in methods}  # fmt: skip
+    if any(np.isnan(x).any() for x in scores.values()):
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    low = min(float(x.min()) for x in scores.values())
+    high = max(float(x.max()) for x in scores.values())
+    thresholds = np.linspace(low, high, 81)
+    curves, bands = profiles(scores, thresholds)
+    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=100)
+    for m in methods:
+        ax.plot(thresholds, curves[m], label=m)
+        ax.fill_between(thresholds, bands[m][0], bands[m][1], alpha=0.2)
+    ax.set_xlabel("final training return tau")
+    ax.set_ylabel("share of runs above tau")
+    ax.set_title(f"suite {suite}: performance profiles ({len(seeds)} seeds x {len(games)} games)",
+                 fontsize=9)  # fmt: skip
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return True
 
 
 def paired(suite: str, games, a: str, b: str, cells: Cells, frames: int) -> str:
@@ -303,14 +412,17 @@ def split_doc(doc: Path, suite: str) -> tuple[str, str]:
 
 
 def update_doc(doc: Path, suite: str, table: str, curves: Path) -> None:
-    """Put ``table`` between the ``<!-- suite:NAME -->`` markers of ``doc``; copy the curves.
+    """Put ``table`` between the ``<!-- suite:NAME -->`` markers of ``doc``; copy the figures.
 
-    The curves go to ``<doc dir>/results/<suite>_curves.png``. The markers must be there (one
-    pair), so a typo cannot write the tables somewhere unseen.
+    The curves (and the performance profiles, where drawn) go next to ``doc`` as
+    ``NAME_curves.png`` and ``NAME_profiles.png``. The markers must be there (one pair), so a
+    typo cannot write the tables somewhere unseen.
     """
     head, tail = split_doc(doc, suite)
     # the doc has its own section headings: the tables' titles become bold lines
     body = re.sub(r"^### Suite `[^`]+`: (.*)$", r"**\1**", table.strip(), flags=re.M)
     doc.write_text(f"{head}\n{body}\n{tail}")
-    (doc.parent / "results").mkdir(exist_ok=True)
-    shutil.copyfile(curves, doc.parent / "results" / f"{suite}_curves.png")
+    shutil.copyfile(curves, doc.parent / f"{suite}_curves.png")
+    profiles_png = curves.parent / "profiles.png"
+    if profiles_png.is_file():
+        shutil.copyfile(profiles_png, doc.parent / f"{suite}_profiles.png")

@@ -75,8 +75,9 @@ def main() -> None:
         "--doc",
         default="",
         metavar="MD",
-        help="also write the tables into MD between its <!-- suite:NAME --> markers and the "
-        "curves to <MD dir>/results/NAME_curves.png (e.g. docs/results.md)",
+        help="also write the tables into MD between its <!-- suite:NAME --> markers, and the "
+        "curves and performance profiles next to it as NAME_curves.png, NAME_profiles.png "
+        "(e.g. docs/results/paper_27.md)",
     )
     args = parser.parse_args()
     _, frames, games, overrides = SUITES[args.suite]

@@ -21,7 +21,8 @@ from torchrl.collectors import Collector
 
 from torchrl_dcrl.modules.encoders import ObservationEncoder
 from torchrl_dcrl.training import TrainConfig, build_agent, ppo_defaults
-from torchrl_dcrl.training.loop import _make_env, _optimizer, env_factory, slice_buffer, update
+from torchrl_dcrl.training.collection import env_factory, make_primed_env
+from torchrl_dcrl.training.learner import make_optimizer, slice_buffer, update
 
 
 def time_optimizer_step(params: list[torch.nn.Parameter]) -> None:
@@ -59,8 +60,8 @@ def main() -> None:
         for module in agent.loss.modules():
             if isinstance(module, ObservationEncoder):
                 module.forward = torch.compile(module.forward, dynamic=False)
-    optimizer = _optimizer(config, agent.loss.parameters())
-    env = _make_env(env_factory(config), config.num_envs, 0, agent.policy)
+    optimizer = make_optimizer(config, agent.loss.parameters())
+    env = make_primed_env(env_factory(config), config.num_envs, 0, agent.policy)
     collector = Collector(env, agent.policy, frames_per_batch=config.frames_per_batch,
                           total_frames=-1)  # fmt: skip
     batches = [agent.memory(batch) for batch, _ in zip(collector, range(6), strict=False)]

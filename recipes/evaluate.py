@@ -16,7 +16,7 @@ import torch
 
 from torchrl_dcrl.envs import simulator_of
 from torchrl_dcrl.training import CheckpointError, env_kwargs, evaluate
-from torchrl_dcrl.training.config import OneLineParser
+from torchrl_dcrl.training.cli import OneLineParser
 from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor, success_text
 
 

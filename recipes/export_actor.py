@@ -20,7 +20,7 @@ from torchrl.envs import ExplorationType, set_exploration_type
 
 from torchrl_dcrl.deploy import export_actor, load_actor
 from torchrl_dcrl.training import CheckpointError, env_kwargs
-from torchrl_dcrl.training.config import OneLineParser
+from torchrl_dcrl.training.cli import OneLineParser
 from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
 
 

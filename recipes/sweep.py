@@ -19,7 +19,7 @@ import argparse
 import sys
 
 from torchrl_dcrl.training import ConfigError, a2c_defaults, ppo_defaults
-from torchrl_dcrl.training.config import OneLineParser
+from torchrl_dcrl.training.cli import OneLineParser
 from torchrl_dcrl.training.sweep import make_grid, parse_overrides, run_sweep
 
 

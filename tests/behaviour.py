@@ -87,7 +87,7 @@ def run_resumed(log_dir: Path) -> dict:
     config = {**CASES["dcrl_ppo"], "checkpoint_every": 1}
     train(TrainConfig(**{**config, "total_frames": 256}, log_dir=str(log_dir)).validate())
     resumed = TrainConfig(**config, log_dir=str(log_dir), resume=str(log_dir))
-    resumed.explicit = {"total_frames"}
+    resumed.given = frozenset({"total_frames"})  # as the flag --total-frames would
     summary = train(resumed.validate())
     return {"scalars": scalars(log_dir), "summary": outcome(summary)}
 

@@ -55,6 +55,22 @@ def test_probability_of_improvement_counts_wins_and_half_ties_per_game(aggregate
     assert aggregate.improvement(x, x).value == pytest.approx(0.5)
 
 
+def test_the_vectorized_probability_of_improvement_is_rliables(aggregate):
+    from rliable import metrics
+
+    rng = np.random.default_rng(3)
+    x = rng.integers(0, 4, size=(5, 9)).astype(float)  # small integers: many ties
+    y = rng.integers(0, 4, size=(4, 9)).astype(float)
+    y[:, 0] = x[:4, 0]  # a game where both hold the same runs
+    assert aggregate.probability_of_improvement(x, y) == pytest.approx(
+        metrics.probability_of_improvement(x, y)
+    )
+    x, y = rng.normal(size=(5, 27)), rng.normal(size=(5, 27))
+    assert aggregate.probability_of_improvement(x, y) == pytest.approx(
+        metrics.probability_of_improvement(x, y)
+    )
+
+
 def test_paired_difference_within_games_matches_the_normal_interval_of_the_mean(aggregate):
     rng = np.random.default_rng(1)
     d = rng.normal(0.3, 1.0, size=(400, 1))  # one game, 400 seeds

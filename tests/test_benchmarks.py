@@ -126,7 +126,8 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert text.startswith("# Results\n<!-- suite:ablation -->\n**training return (last 100")
     assert "stale" not in text and text.endswith("<!-- /suite:ablation -->\nend\n")
     assert "| Empty-Random-6x6-v0 |" in text and "### Suite" not in text
-    assert (doc.parent / "results" / "ablation_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert (doc.parent / "ablation_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert (doc.parent / "ablation_profiles.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_suite_runs_sequentially_without_ray(tmp_path):
@@ -286,17 +287,22 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
             (curve / "train").mkdir(parents=True)
             rows = (f"{step},{train / 2}" for step in range(1000, 100_001, 1000))
             (curve / "train" / "episode_return.csv").write_text("\n".join(rows) + "\n")
-    cells = benchmark("records").load_cells(
-        tmp_path, "a2c", [a, b], ["recurrent", "dcrl"], 100_000, 3
-    )
-    text = versus("a2c", [a, b], "dcrl", ["recurrent", "dcrl"], cells, 100_000)
+    methods = ["recurrent", "dcrl"]
+    cells = benchmark("records").load_cells(tmp_path, "a2c", [a, b], methods, 100_000, 3)
+    text = versus("a2c", [a, b], "dcrl", methods, cells, 100_000)
     row = next(line for line in text.splitlines() if line.startswith("| `recurrent` |"))
-    diffs = [0.4, 0.2, 0.0, -0.005]  # DoorKey seeds 0-1, LavaGap seeds 0-1
+    row = row.split(" | ")
+    diffs = [0.4, 0.2, 0.0, -0.005]  # DoorKey seeds 0-1, LavaGap seeds 0-1 (seed 2: unpaired)
     mean = sum(diffs) / 4
-    assert row.startswith(f"| `recurrent` | 4 | 2 | {mean:+.3f} [")
-    low, high = (float(x) for x in row.split(" | ")[3].split("[")[1].rstrip("]").split(", "))
-    assert min(diffs) <= low < mean < high <= max(diffs)
-    assert row.split(" | ")[5].startswith(f"{mean / 2:+.3f} [")  # the learning speeds' difference
+    assert row[1] == "2 x 2"  # the seeds both finished on every game, by the games
+    # P(dcrl > recurrent): DoorKey 4 wins of 4 pairs; LavaGap 0.30 loses to 0.305 and ties 0.30
+    assert row[2].startswith("+0.625 [")
+    for interval in (row[3], row[4]):  # runs within games; games and runs
+        value, bounds = interval.split(" [")
+        low, high = (float(x) for x in bounds.rstrip("]").split(", "))
+        assert float(value) == pytest.approx(mean, abs=5e-4) and low <= mean <= high
+    assert row[5] == "level"  # 2 games: the games-and-runs interval holds 0
+    assert row[7].startswith(f"{mean / 2:+.3f} [")  # the learning speeds' difference
     # DoorKey: 0.80 against 0.55, a win; LavaGap: 0.300 against 0.3025, a tie
     assert "highest mean training return in 1 of the 2 games" in text
     assert "ties with the best (within 0.01) in 1, and is below the best in 0" in text
@@ -477,8 +483,8 @@ def test_ppo_reports_read_the_runs_at_1e5_frames_too(tmp_path):
         "| DoorKey-6x6-v0 | 0.20 +- 0.00 | 0.60 +- 0.00 |"
     )
     row = next(line for line in out.splitlines() if line.startswith("| `recurrent` |"))
-    assert row.split(" | ")[3].startswith("+0.000")  # the same final return
-    assert row.split(" | ")[6].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
+    assert row.split(" | ")[4].startswith("+0.000")  # the same final return
+    assert row.split(" | ")[8].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
 
 
 def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):

@@ -430,3 +430,11 @@ def test_miniworld_renders_in_worker_processes():
     collector.shutdown()
     assert batch["observation"].float().mean() > 10, "frames rendered black: no headless GL"
     assert batch["state"].shape[-1] == 7
+
+
+def test_the_bookkeeping_the_env_check_names_is_the_bookkeeping_every_layer_skips():
+    from torchrl_dcrl.envs.checks import BOOKKEEPING
+    from torchrl_dcrl.keys import BOOKKEEPING_KEYS, NOT_OBSERVATIONS, STATE_KEY
+
+    assert set(BOOKKEEPING) == set(BOOKKEEPING_KEYS)
+    assert set(NOT_OBSERVATIONS) == {*BOOKKEEPING_KEYS, STATE_KEY}

@@ -16,10 +16,10 @@ import pytest
 import torch
 
 from torchrl_dcrl.envs import batched_privileged_env
-from torchrl_dcrl.training import TrainConfig, a2c_defaults, loop, main, ppo_defaults, train
+from torchrl_dcrl.training import TrainConfig, a2c_defaults, faults, loop, main, ppo_defaults, train
 from torchrl_dcrl.training import checkpoint as checkpoint_module
 from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
-from torchrl_dcrl.training.loop import CollectionError, NonFiniteError
+from torchrl_dcrl.training.faults import CollectionError, NonFiniteError
 
 ROOT = Path(__file__).parents[1]
 FRAMES_PER_UPDATE = 16 * 8  # A2C: 16 envs x 8 steps
@@ -61,7 +61,7 @@ def test_a_bad_log_dir_is_one_line_before_any_env_or_network(case, tmp_path, mon
         def full(*args, **kwargs):
             raise OSError(errno.ENOSPC, "No space left on device")
 
-        monkeypatch.setattr(loop.tempfile, "NamedTemporaryFile", full)
+        monkeypatch.setattr(faults.tempfile, "NamedTemporaryFile", full)
     assert main(a2c_defaults(), _a2c_argv(log_dir, 256), prog="a2c_dcrl.py") == 2
     err = capsys.readouterr().err.strip()
     assert err == f"a2c_dcrl.py: error: --log-dir {log_dir}: {reason}" or (
@@ -161,6 +161,54 @@ def test_a_nan_loss_stops_the_run_naming_the_term_and_keeps_the_last_finite_chec
     monkeypatch.setattr(DualCriticLoss, "forward", real_forward)
     config.resume = str(tmp_path)
     assert train(config)["frames"] == 10 * FRAMES_PER_UPDATE
+
+
+def _a2c_config(tmp_path, updates: int) -> TrainConfig:
+    return TrainConfig(
+        **a2c_defaults(), env="MiniGrid-Empty-5x5-v0", total_frames=updates * FRAMES_PER_UPDATE,
+        log_dir=str(tmp_path), progress=False, eval_episodes=0, checkpoint_every=1, threads=1,
+    )  # fmt: skip
+
+
+def test_a_policy_whose_outputs_overflow_is_a_diverged_run_judged_from_its_values(
+    tmp_path, monkeypatch
+):
+    real_update = loop.update
+
+    def update(agent, *args, **kwargs):
+        metrics = real_update(agent, *args, **kwargs)
+        head = [m for m in agent.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():  # finite parameters whose logits overflow: inf - inf is nan
+            head.weight.fill_(3e38)
+            head.weight[::2].fill_(-3e38)
+        return metrics
+
+    monkeypatch.setattr(loop, "update", update)
+    with pytest.raises(NonFiniteError) as err:
+        train(_a2c_config(tmp_path, 5))
+    message = str(err.value)
+    assert message.startswith("after update 1 (128 frames) the actor's action probabilities are ")
+    assert "its largest parameter is 3e+38: the run diverged" in message
+    assert load_checkpoint(tmp_path)["frames"] == FRAMES_PER_UPDATE
+
+
+def test_an_env_error_that_mentions_nan_is_still_an_env_error(tmp_path):
+    """The run is judged diverged from the policy's values, never from an exception's words."""
+
+    class NanWords(_Crashing):
+        def __init__(self):
+            super().__init__()
+            step = self.env_class.step
+
+            def step_with_words(env, action):
+                if type(env).calls == 399:
+                    raise RuntimeError("nan in the simulator's contact solver (inf pressure)")
+                return step(env, action)
+
+            self.env_class.step = step_with_words
+
+    with pytest.raises(CollectionError, match=r"RuntimeError: nan in the simulator's contact"):
+        train(_crash_config(tmp_path, "single"), env=NanWords())
 
 
 def test_a_collapsed_policy_is_a_warning_and_a_summary_field(tmp_path, capsys):

@@ -164,3 +164,24 @@ def test_non_boolean_done_is_named():
     x["done"] = x["done"].float()
     with pytest.raises(TypeError, match="done"):
         dual_generalized_advantage_estimate(0.9, 0.9, 0.5, **x)
+
+
+def test_dual_advantage_mixes_by_hand_where_the_standard_advantage_is_positive():
+    from torchrl_dcrl.objectives.functional import dual_advantage
+
+    a_orc = torch.tensor([[[0.2], [-1.0], [3.0]]])
+    a_std = torch.tensor([[[0.5], [2.0], [-4.0]]])
+    advantage, beta = dual_advantage(a_orc, a_std, 0.25)
+    # step by step: A_std > 0 at the first two steps, so beta_t = 0.25 there and 0 at the third
+    expected = [0.75 * 0.2 + 0.25 * 0.5, 0.75 * -1.0 + 0.25 * 2.0, 3.0]
+    assert advantage.flatten().tolist() == pytest.approx(expected)
+    assert beta.flatten().tolist() == [0.25, 0.25, 0.0]
+    unclipped, beta = dual_advantage(a_orc, a_std, 0.25, clip_beta=False)
+    assert unclipped.flatten()[2].item() == pytest.approx(0.75 * 3.0 + 0.25 * -4.0)
+    assert beta.flatten().tolist() == [0.25] * 3
+
+
+def test_the_functional_estimate_takes_values_not_rules():
+    inputs = make_inputs()
+    with pytest.raises(TypeError, match="beta must be a float or a tensor"):
+        dual_generalized_advantage_estimate(0.9, 0.9, lambda a, b: 0.5, **inputs)

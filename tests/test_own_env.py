@@ -215,10 +215,13 @@ def test_help_says_what_the_recipe_does_groups_every_flag_and_ends_with_examples
     import subprocess
     import sys
 
-    from torchrl_dcrl.training.config import FLAG_GROUPS
+    from torchrl_dcrl.training.config import FLAG_GROUPS, settings
 
-    grouped = [name for names in FLAG_GROUPS.values() for name in names]
-    assert sorted(grouped) == sorted(f.name for f in dataclasses.fields(TrainConfig))
+    # every setting names one of the sections (and only settings are flags)
+    assert all(f.metadata["group"] in FLAG_GROUPS for f in settings())
+    assert {f.name for f in dataclasses.fields(TrainConfig)} - {f.name for f in settings()} == {
+        "given"
+    }
     root = Path(__file__).parents[1]
     out = subprocess.run(
         [sys.executable, "recipes/ppo_dcrl.py", "--help"],
@@ -227,5 +230,5 @@ def test_help_says_what_the_recipe_does_groups_every_flag_and_ends_with_examples
     lines = out.splitlines()
     assert lines[0].startswith("usage: ppo_dcrl.py") and lines[2].startswith("Train the actor")
     for title in FLAG_GROUPS:
-        assert f"\n{title}:\n" in out
+        assert out.count(f"\n{title}:\n") == 1  # one section each, holding all its flags
     assert out.rstrip().splitlines()[-1].startswith("  python recipes/ppo_dcrl.py --resume")

@@ -16,7 +16,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl_dcrl.training import ConfigError, TrainConfig, a2c_defaults, train
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.checkpoint import CheckpointError
-from torchrl_dcrl.training.loop import _as_sequences, _collector
+from torchrl_dcrl.training.collection import as_sequences, make_collector
 from torchrl_dcrl.training.sweep import (
     SweepRun,
     _checkpoint_returns,
@@ -216,8 +216,8 @@ def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     batches = {}
     for name, kind in (("ray", "ray"), ("ray again", "ray"), ("single", "single")):
         config.collector = kind
-        collector = _collector(config, agent, 2 * config.frames_per_batch, seed=1)
-        batches[name] = [agent.memory(_as_sequences(b.clone())) for b in collector]
+        collector = make_collector(config, agent, 2 * config.frames_per_batch, seed=1)
+        batches[name] = [agent.memory(as_sequences(b.clone())) for b in collector]
         collector.shutdown()
         agent.memory.reset()
     ray_batches, local = batches["ray"], batches["single"]
@@ -239,7 +239,7 @@ def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     torch.testing.assert_close(replay["logits"], batch["logits"], atol=1e-5, rtol=1e-5)
 
 
-def test_training_with_the_ray_collector(ray_cluster, tmp_path):
+def test_training_with_the_raymake_collector(ray_cluster, tmp_path):
     config = TrainConfig(
         env=ENV, **{**BASE, "algo": "dcrl", "log_dir": str(tmp_path)}, collector="ray"
     )

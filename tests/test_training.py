@@ -320,7 +320,7 @@ def test_async_collector_batches_continue_each_other_and_the_policy_lags_one_upd
 def test_ppo_minibatches_draw_every_slice_once_per_epoch_from_a_reused_buffer():
     from tensordict import TensorDict
 
-    from torchrl_dcrl.training.loop import minibatches, slice_buffer
+    from torchrl_dcrl.training.learner import minibatches, slice_buffer
 
     config = TrainConfig(**{**PPO_SMALL, "epochs": 3}).validate()  # 4 envs x 32, slices of 16
     buffer = slice_buffer(config)
@@ -436,3 +436,47 @@ def test_dcrl_at_beta_0_is_uaac_on_dcrls_random_stream(tmp_path, monkeypatch):
     assert len(dcrl["loss_objective"]) == 3
     assert shifted == dcrl  # the same numbers, not merely close
     assert uaac["loss_objective"] != dcrl["loss_objective"]  # the stream alone tells them apart
+
+
+def test_the_agent_advances_its_own_schedules_and_readies_the_actor_for_deployment():
+    from torchrl_dcrl.modules import OracleGuidance
+    from torchrl_dcrl.objectives import DualGAE
+    from torchrl_dcrl.training import build_agent
+
+    config = TrainConfig(**{**A2C_SMALL, "algo": "oracle_guiding", "total_frames": 1000,
+                            "guide_decay_fraction": 0.5}).validate()  # fmt: skip
+    agent = build_agent(config)
+    guide = next(m for m in agent.actor.modules() if isinstance(m, OracleGuidance))
+    assert agent.advance(250) == {"keep_probability": 0.5}  # 1 -> 0 over 500 frames
+    assert float(guide.keep_probability) == 0.5
+    agent.deploy()
+    assert float(guide.keep_probability) == 0.0
+    scheduled = build_agent(
+        TrainConfig(
+            **{
+                **A2C_SMALL,
+                "algo": "dcrl",
+                "beta_schedule": "linear",
+                "beta": 0.0,
+                "beta_end": 1.0,
+                "total_frames": 1000,
+            }
+        ).validate()  # fmt: skip
+    )
+    estimator = scheduled.loss.value_estimator
+    assert isinstance(estimator, DualGAE) and scheduled.advance(400) == {}
+    assert int(estimator.frames) == 400  # what the linear schedule reads: beta 0.4 here
+    assert estimator.schedule(int(estimator.frames)) == pytest.approx(0.4)
+
+
+def test_identity_settings_are_those_that_shape_the_run():
+    from torchrl_dcrl.training.config import identity_fields
+
+    # what a resumed run may not change: the method, the env and its view, the networks, the
+    # seed and the advantage's definition; the budget, logging and collection may change
+    assert set(identity_fields()) == {
+        "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
+        "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
+        "hidden_size", "grid_coding", "embedding_norm", "observation_keys", "seed", "gamma",
+        "lmbda", "sequence_length",
+    }  # fmt: skip

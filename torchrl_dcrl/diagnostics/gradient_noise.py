@@ -26,6 +26,11 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 
+from torchrl_dcrl.diagnostics.variance import load_two_critic_run
+from torchrl_dcrl.training.collection import collect_batches
+from torchrl_dcrl.training.health import network_parameters
+from torchrl_dcrl.training.learner import minibatches, slice_buffer
+
 __all__ = [
     "ADVANTAGES",
     "AdvantageNoise",
@@ -162,8 +167,6 @@ def actor_gradients(loss, minibatches: Iterable[TensorDictBase], advantage_key) 
     Returns:
         ``[minibatches, actor parameters]``, the gradient of the loss's objective term alone.
     """
-    from torchrl_dcrl.training.health import network_parameters
-
     params = network_parameters(loss)["actor"]
     rows = []
     for minibatch in minibatches:
@@ -196,15 +199,11 @@ def advantage_gradient_noise(
     Raises:
         ValueError: the run lacks one of the critics, or ``batches`` is below 1.
     """
-    from torchrl_dcrl.diagnostics.variance import load_two_critic_run
-    from torchrl_dcrl.training.loop import collect_batches, minibatches, slice_buffer
-
     if batches < 1:
         raise ValueError(f"batches must be at least 1, got {batches}")
     config, agent = load_two_critic_run(run_dir)
     loss = agent.loss
-    if hasattr(loss.value_estimator, "set_frames"):
-        loss.value_estimator.set_frames(config.total_frames)  # a beta schedule's end value
+    agent.advance(config.total_frames)  # a beta schedule's end value
     keys = loss.value_estimator.tensor_keys
     slots = {
         "oracle": keys.oracle_advantage,

@@ -38,6 +38,12 @@ __all__ = [
     "tiger_spreads",
 ]
 
+from torchrl_dcrl.diagnostics import tiger
+from torchrl_dcrl.envs import make_env, simulator_of
+from torchrl_dcrl.envs.minigrid import encode_full_grid
+from torchrl_dcrl.modules import recurrent_primers
+from torchrl_dcrl.training import TrainConfig, build_agent, env_kwargs, load_checkpoint
+
 
 @dataclass
 class ValueSpread:
@@ -146,8 +152,6 @@ def tiger_spreads(beta: float = 0.5, max_len: int = 2) -> list[ValueSpread]:
     Histories that give the same belief and values as an earlier one (e.g. the mirror image of
     a listen) are left out, so every violin is a different case.
     """
-    from torchrl_dcrl.diagnostics import tiger
-
     out, seen = [], set()
     names = {0: "L", 1: "OL", 2: "OR"}
     for history in tiger.histories(max_len):
@@ -170,8 +174,6 @@ def load_two_critic_run(run_dir: str | Path):
         CheckpointError: no readable checkpoint in ``run_dir``.
         ValueError: the run's method lacks one of the two critics.
     """
-    from torchrl_dcrl.training import TrainConfig, build_agent, load_checkpoint
-
     state = load_checkpoint(str(run_dir))
     config = TrainConfig(**state["config"])
     agent = build_agent(config)
@@ -199,8 +201,6 @@ def _spread(label, oracle, standard, sequence, batch, beta: float, extra: dict) 
 def _replay(env_id: str, view: int, start: tuple[int, int, int], actions: Sequence[int]):
     """Observations (image, direction) and full grids along ``actions`` from a given start."""
     import gymnasium as gym
-
-    from torchrl_dcrl.envs.minigrid import encode_full_grid
 
     env = gym.make(env_id, agent_view_size=view).unwrapped
     env.reset(seed=0)
@@ -263,9 +263,6 @@ def minigrid_spreads(
         ValueError: the run lacks a critic or is not on an Empty MiniGrid.
     """
     from torchrl.envs import ExplorationType, set_exploration_type
-
-    from torchrl_dcrl.envs import make_env, simulator_of
-    from torchrl_dcrl.modules import recurrent_primers
 
     config, agent = load_two_critic_run(run_dir)
     if not config.env.startswith("MiniGrid-Empty"):
@@ -389,10 +386,6 @@ def bandit_spreads(
             the arm it pulled.
     """
     from torchrl.envs import ExplorationType, set_exploration_type
-
-    from torchrl_dcrl.envs import make_env
-    from torchrl_dcrl.modules import recurrent_primers
-    from torchrl_dcrl.training import env_kwargs
 
     config, agent = load_two_critic_run(run_dir)
     if "MultiarmedBandit" not in config.env:

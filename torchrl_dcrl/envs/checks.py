@@ -6,12 +6,14 @@ import difflib
 
 from torch import nn
 from torchrl.envs import EnvBase
+from torchrl.modules.utils import get_primers_from_module
 
-from torchrl_dcrl.envs.transforms import STATE_KEY
+from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
 
 __all__ = ["EnvError", "check_env", "missing_primers", "unknown_id"]
 
-#: bookkeeping entry -> the TorchRL transform that writes it, and why the loop reads it
+#: bookkeeping entry (:data:`~torchrl_dcrl.keys.BOOKKEEPING_KEYS`) -> the TorchRL transform that
+#: writes it, and why the loop reads it
 BOOKKEEPING = {
     "is_init": ("InitTracker()", "the recurrent networks reset their memory where it is True"),
     "episode_reward": ("RewardSum()", "the logged episode returns"),
@@ -24,10 +26,12 @@ class EnvError(ValueError):
 
 
 def missing_primers(env: EnvBase, policy: nn.Module) -> list[str]:
-    """The recurrent-state entries of ``policy`` that ``env``'s specs do not provide."""
-    from torchrl_dcrl.modules import recurrent_primers
+    """The recurrent-state entries of ``policy`` that ``env``'s specs do not provide.
 
-    primer = recurrent_primers(policy)
+    ``policy``'s recurrent states are those its TorchRL recurrent modules ask a
+    ``TensorDictPrimer`` for (what ``torchrl_dcrl.modules.recurrent_primers`` gives the env).
+    """
+    primer = get_primers_from_module(policy, warn=False)
     if primer is None:
         return []
     have = set(env.observation_spec.keys(True, True))
@@ -67,8 +71,6 @@ def check_env(
         >>> from torchrl_dcrl.envs import make_env
         >>> env = check_env(make_env("MiniGrid-Empty-5x5-v0", num_envs=2), num_envs=2)
     """
-    from torchrl_dcrl.modules.networks import NOT_OBSERVATIONS
-
     if not isinstance(env, EnvBase):
         raise TypeError(
             f"{name} is a {type(env).__name__}, not a TorchRL env: wrap a gymnasium env with "
@@ -82,7 +84,7 @@ def check_env(
             "gymnasium.vector.SyncVectorEnv in a GymWrapper)"
         )
     keys = set(env.observation_spec.keys(True, True))
-    if not [k for k in keys if k not in NOT_OBSERVATIONS and not str(k).endswith(("_h", "_c"))]:
+    if not observation_keys_of(env.observation_spec):
         problems.append(
             f"no observation the policy may read (its entries: {sorted(map(str, keys))})"
         )

@@ -83,7 +83,10 @@ class MiniGridPrivileged(gym.ObservationWrapper):
         }
 
 
-def _make_single(env_id: str, agent_view_size: int, max_episode_steps: int | None) -> gym.Env:
+def make_single_minigrid(
+    env_id: str, agent_view_size: int, max_episode_steps: int | None = None
+) -> gym.Env:
+    """One gymnasium MiniGrid env with its full grid exposed (:class:`MiniGridPrivileged`)."""
     kwargs = {"agent_view_size": agent_view_size}
     if max_episode_steps is not None:
         kwargs["max_steps"] = max_episode_steps
@@ -138,5 +141,5 @@ def make_minigrid_env(
         raise ValueError(f"{env_id!r} is not a MiniGrid env")
     if agent_view_size < 3 or agent_view_size % 2 == 0:
         raise ValueError(f"agent_view_size must be odd and >= 3, got {agent_view_size}")
-    make = partial(_make_single, env_id, agent_view_size, max_episode_steps)
+    make = partial(make_single_minigrid, env_id, agent_view_size, max_episode_steps)
     return batched_privileged_env(make, num_envs, _FULL_GRID, seed=seed, device=device)

@@ -11,10 +11,9 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, TensorSpec
 from torchrl.envs import EnvBase, ExcludeTransform, Transform
 
-__all__ = ["STATE_KEY", "PrivilegedState", "RemovePrivilegedState", "simulator_of"]
+from torchrl_dcrl.keys import STATE_KEY
 
-#: Where the privileged state lives in every tensordict of this library.
-STATE_KEY = "state"
+__all__ = ["STATE_KEY", "PrivilegedState", "RemovePrivilegedState", "simulator_of"]
 
 
 def simulator_of(env: EnvBase) -> Any:

@@ -15,6 +15,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.modules import LSTMModule
 
+from torchrl_dcrl.modules.networks import critic_memory
+
 __all__ = ["RecordRecurrentStates"]
 
 
@@ -57,8 +59,6 @@ class RecordRecurrentStates:
     """
 
     def __init__(self, *critics: TensorDictModuleBase | None) -> None:
-        from torchrl_dcrl.modules.networks import critic_memory
-
         memories = [critic_memory(c) for c in critics if c is not None]
         self.memories = [_split(m) for m in memories if m is not None]
         self._carry: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}

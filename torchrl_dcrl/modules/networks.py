@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor
 from torchrl.modules.utils import get_primers_from_module
 
-from torchrl_dcrl.envs.transforms import STATE_KEY
+from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
 from torchrl_dcrl.modules.encoders import ObservationEncoder, orthogonal_init
 
 __all__ = [
@@ -37,27 +37,29 @@ __all__ = [
     "value_head",
 ]
 
-#: Entries of an env's observation spec that are bookkeeping, not observations.
-NOT_OBSERVATIONS = ("is_init", "step_count", "episode_reward", STATE_KEY)
-
 
 def observation_keys(env: EnvBase) -> list[str]:
     """The keys the policy may read: the env's observations minus the state and bookkeeping.
 
     Bookkeeping is ``is_init``, ``step_count``, ``episode_reward`` and the recurrent states
-    this library's networks add through primers (keys ending in ``_h`` or ``_c``).
+    this library's networks add through primers (keys ending in ``_h`` or ``_c``):
+    :func:`torchrl_dcrl.keys.observation_keys_of`.
+
+    Raises:
+        ValueError: the env has no such entry.
     """
-    keys = []
-    for key in env.observation_spec.keys(True, True):
-        if key in NOT_OBSERVATIONS or (isinstance(key, str) and key.endswith(("_h", "_c"))):
-            continue
-        keys.append(key)
+    keys = observation_keys_of(env.observation_spec)
     if not keys:
         raise ValueError(f"the env has no observation entries: {list(env.observation_spec.keys())}")
     return keys
 
 
-def _specs(spec: Composite, keys: Sequence[str]) -> dict[str, TensorSpec]:
+def input_specs(spec: Composite, keys: Sequence[str]) -> dict[str, TensorSpec]:
+    """``{key: spec}`` of each of ``keys`` in ``spec``, without the env's batch dimensions.
+
+    Raises:
+        KeyError: a key is not in ``spec`` (named, with the spec's entries).
+    """
     batch = len(spec.shape)
     out = {}
     for key in keys:
@@ -72,7 +74,9 @@ def state_encoder(
     observation_spec: Composite, embedding: int, encoder: Mapping[str, Any] | None = None
 ) -> ObservationEncoder:
     """The encoder of the privileged ``"state"`` (no recurrence), with ``encoder``'s options."""
-    return ObservationEncoder(_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {}))
+    return ObservationEncoder(
+        input_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})
+    )
 
 
 class Concat(nn.Module):
@@ -109,9 +113,14 @@ class _LSTMOnItsKeys(LSTMModule):
         return tensordict.update(out.select(*self.out_keys))
 
 
-def _history(
+def history_modules(
     name: str, specs: dict, embedding: int, hidden: int, encoder: Mapping[str, Any] | None = None
 ) -> list[TensorDictModuleBase]:
+    """A network's memory of the history: its own encoder of ``specs``, then its own LSTM.
+
+    The encoder writes ``<name>_embedding``; the LSTM keeps its state under ``<name>_h`` and
+    ``<name>_c`` and writes ``<name>_features``.
+    """
     embed = TensorDictModule(
         ObservationEncoder(specs, embedding, **(encoder or {})),
         in_keys=list(specs),
@@ -160,13 +169,13 @@ def make_actor(
         >>> sorted(k for k in actor.in_keys)
         ['actor_c', 'actor_h', 'is_init', 'observation']
     """
-    specs = _specs(observation_spec, observation_keys)
-    n_actions = _categorical(action_spec)[0]
+    specs = input_specs(observation_spec, observation_keys)
+    n_actions = discrete_actions(action_spec)[0]
     head = TensorDictModule(
         value_head(hidden, 64, n_actions, gain=0.01), [f"{name}_features"], ["logits"]
     )
     return categorical_actor(
-        [*_history(name, specs, embedding, hidden, encoder), head], action_spec
+        [*history_modules(name, specs, embedding, hidden, encoder), head], action_spec
     )
 
 
@@ -175,7 +184,7 @@ def categorical_actor(modules: Sequence[TensorDictModuleBase], action_spec: Tens
     return ProbabilisticActor(
         TensorDictSequential(*modules),
         in_keys=["logits"],
-        distribution_class=_categorical(action_spec)[1],
+        distribution_class=discrete_actions(action_spec)[1],
         spec=_unbatched(action_spec),
         return_log_prob=True,
     )
@@ -187,7 +196,12 @@ def _unbatched(spec: TensorSpec) -> TensorSpec:
     return spec[(0,) * batch] if batch else spec
 
 
-def _categorical(action_spec: TensorSpec):
+def discrete_actions(action_spec: TensorSpec):
+    """``(number of actions, distribution class)`` of a ``OneHot`` or ``Categorical`` spec.
+
+    Raises:
+        TypeError: any other spec.
+    """
     if isinstance(action_spec, OneHot):
         return action_spec.shape[-1], OneHotCategorical
     if isinstance(action_spec, CategoricalSpec):
@@ -219,9 +233,9 @@ def make_history_critic(
         >>> make_history_critic(spec).out_keys[-1]
         'standard_value'
     """
-    specs = _specs(observation_spec, observation_keys)
+    specs = input_specs(observation_spec, observation_keys)
     head = TensorDictModule(value_head(hidden), [f"{name}_features"], [value_key])
-    return TensorDictSequential(*_history(name, specs, embedding, hidden, encoder), head)
+    return TensorDictSequential(*history_modules(name, specs, embedding, hidden, encoder), head)
 
 
 def make_oracle_critic(
@@ -247,7 +261,7 @@ def make_oracle_critic(
         >>> "state" in make_oracle_critic(spec).in_keys
         True
     """
-    specs = _specs(observation_spec, observation_keys)
+    specs = input_specs(observation_spec, observation_keys)
     state = TensorDictModule(
         state_encoder(observation_spec, embedding, encoder),
         [STATE_KEY],
@@ -258,7 +272,9 @@ def make_oracle_critic(
         [f"{name}_features", f"{name}_state_embedding"],
         [value_key],
     )
-    return TensorDictSequential(*_history(name, specs, embedding, hidden, encoder), state, head)
+    return TensorDictSequential(
+        *history_modules(name, specs, embedding, hidden, encoder), state, head
+    )
 
 
 def make_state_critic(

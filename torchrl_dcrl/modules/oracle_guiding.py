@@ -13,12 +13,12 @@ from torchrl.data import Composite, TensorSpec
 from torchrl.modules import ProbabilisticActor  # noqa: F401  (the return type)
 from torchrl.modules.tensordict_module.rnn import recurrent_mode
 
-from torchrl_dcrl.envs.transforms import STATE_KEY
+from torchrl_dcrl.keys import STATE_KEY
 from torchrl_dcrl.modules.networks import (
-    _categorical,
-    _history,
-    _specs,
     categorical_actor,
+    discrete_actions,
+    history_modules,
+    input_specs,
     state_encoder,
     value_head,
 )
@@ -129,8 +129,8 @@ def make_oracle_guiding_actor(
         >>> actor = make_oracle_guiding_actor(spec, OneHot(7))
         >>> set_keep_probability(actor, 0.0)
     """
-    specs = _specs(observation_spec, observation_keys)
-    n_actions = _categorical(action_spec)[0]
+    specs = input_specs(observation_spec, observation_keys)
+    n_actions = discrete_actions(action_spec)[0]
     guidance = OracleGuidance(
         f"{name}_features",
         state_encoder(observation_spec, embedding, encoder),
@@ -138,7 +138,7 @@ def make_oracle_guiding_actor(
         embedding,
     )
     return categorical_actor(
-        [*_history(name, specs, embedding, hidden, encoder), guidance], action_spec
+        [*history_modules(name, specs, embedding, hidden, encoder), guidance], action_spec
     )
 
 

@@ -12,7 +12,6 @@ that is done but not terminated (a truncation) still bootstraps from its next va
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -25,6 +24,7 @@ from torchrl.objectives.value.functional import (
 
 __all__ = [
     "DualAdvantage",
+    "dual_advantage",
     "dual_beta",
     "dual_generalized_advantage_estimate",
     "dual_value",
@@ -164,6 +164,36 @@ def dual_beta(
     return beta.expand_as(standard_advantage)
 
 
+def dual_advantage(
+    oracle_advantage: torch.Tensor,
+    standard_advantage: torch.Tensor,
+    beta: Scalar,
+    clip_beta: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """DCRL's dual advantage from the two critics' advantages (eq. 3-4): ``(A_dual, beta_t)``.
+
+        ``beta_t = beta if A_std_t > 0 else 0``                              (eq. 3)
+        ``A_dual_t = (1 - beta_t) * A_orc_t + beta_t * A_std_t``            (eq. 4)
+
+    Without the clip ``beta_t = beta`` everywhere. ``beta = 0`` is UAAC's advantage exactly.
+
+    Args:
+        oracle_advantage: ``A_orc``, the GAE of ``V(h, s)``.
+        standard_advantage: ``A_std``, the GAE of ``V(h)``.
+        beta: the base weight in [0, 1], a float or a tensor broadcastable to the advantages.
+        clip_beta: apply the clipping rule of eq. 3.
+
+    Examples:
+        >>> import torch
+        >>> a_orc, a_std = torch.tensor([[1.0], [1.0]]), torch.tensor([[-1.0], [3.0]])
+        >>> advantage, beta_t = dual_advantage(a_orc, a_std, 0.5)
+        >>> advantage.flatten().tolist(), beta_t.flatten().tolist()
+        ([1.0, 2.0], [0.0, 0.5])
+    """
+    beta_t = dual_beta(beta, standard_advantage, clip_beta)
+    return (1 - beta_t) * oracle_advantage + beta_t * standard_advantage, beta_t
+
+
 def dual_value(
     oracle_value: torch.Tensor, standard_value: torch.Tensor, beta: Scalar
 ) -> torch.Tensor:
@@ -183,7 +213,7 @@ def dual_value(
 def dual_generalized_advantage_estimate(
     gamma: Scalar,
     lmbda: Scalar,
-    beta: Scalar | Callable[[torch.Tensor, torch.Tensor], Scalar],
+    beta: Scalar,
     oracle_value: torch.Tensor,
     next_oracle_value: torch.Tensor,
     standard_value: torch.Tensor,
@@ -201,18 +231,18 @@ def dual_generalized_advantage_estimate(
 
         ``A_dual_t = (1 - beta_t) * A_orc_t + beta_t * A_std_t``            (eq. 4)
 
-    with ``beta_t`` from :func:`dual_beta` (eq. 3). ``beta = 0`` is UAAC exactly; without the
-    clip, ``A_dual`` is the GAE of ``V_dual = (1 - beta) V(h, s) + beta V(h)`` (GAE is linear in
-    the values). Each critic regresses on its own lambda-return (eq. 5).
+    with ``beta_t`` from :func:`dual_beta` (eq. 3), as :func:`dual_advantage` mixes them.
+    ``beta = 0`` is UAAC exactly; without the clip, ``A_dual`` is the GAE of
+    ``V_dual = (1 - beta) V(h, s) + beta V(h)`` (GAE is linear in the values). Each critic
+    regresses on its own lambda-return (eq. 5). A schedule of beta
+    (:mod:`~torchrl_dcrl.objectives.schedules`) is applied by :class:`~torchrl_dcrl.DualGAE`,
+    which computes the same two GAEs and calls :func:`dual_advantage` with the schedule's value.
 
     Args:
         gamma: discount in [0, 1].
         lmbda: GAE lambda in [0, 1].
         beta: weight of the standard critic in [0, 1]; a float or a tensor broadcastable to
-            the inputs (e.g. one beta per environment), or a function of
-            ``(A_orc, A_std)`` returning one (an adaptive rule, e.g.
-            :class:`~torchrl_dcrl.objectives.schedules.AdaptiveBeta`), which sees the batch's
-            two advantages before the clip.
+            the inputs (e.g. one beta per environment).
         oracle_value: ``V(h_t, s_t)``.
         next_oracle_value: ``V(h_{t+1}, s_{t+1})``.
         standard_value: ``V(h_t)``.
@@ -248,8 +278,7 @@ def dual_generalized_advantage_estimate(
     """
     check_unit_interval("gamma", gamma)
     check_unit_interval("lmbda", lmbda)
-    if not callable(beta):
-        check_unit_interval("beta", beta)
+    check_unit_interval("beta", beta)
     check_inputs(
         time_dim,
         reward=reward,
@@ -273,11 +302,7 @@ def dual_generalized_advantage_estimate(
         terminated,
         time_dim=time_dim,
     )
-    if callable(beta):
-        beta = beta(oracle_advantage, standard_advantage)
-        check_unit_interval("beta returned by the rule", beta)
-    beta_t = dual_beta(beta, standard_advantage, clip_beta)
-    advantage = (1 - beta_t) * oracle_advantage + beta_t * standard_advantage
+    advantage, beta_t = dual_advantage(oracle_advantage, standard_advantage, beta, clip_beta)
     return DualAdvantage(
         advantage=advantage,
         oracle_advantage=oracle_advantage,

@@ -186,9 +186,10 @@ class DualCriticLoss(LossModule):
         self.standard_critic_network = standard_critic_network
         self.critics = tuple(c for c in CRITICS if self.critic_network(c) is not None)
         # what each recurrent network reads of its state (checked on every batch, found once)
-        networks = {"actor": actor_network}
-        networks.update({f"{c} critic": self.critic_network(c) for c in self.critics})
-        self._recurrent_states = {name: recurrent_state_keys(n) for name, n in networks.items()}
+        self._recurrent_states = {
+            name if name == "actor" else f"{name} critic": recurrent_state_keys(network)
+            for name, network in self.networks.items()
+        }
         self.objective = objective
         self.loss_critic_type = loss_critic_type
         self.normalize_advantage = normalize_advantage
@@ -207,6 +208,15 @@ class DualCriticLoss(LossModule):
     def critic_network(self, critic: str) -> TensorDictModuleBase | None:
         """The network of ``critic`` (``"oracle"`` or ``"standard"``), or None."""
         return getattr(self, f"{critic}_critic_network")
+
+    @property
+    def networks(self) -> dict[str, TensorDictModuleBase]:
+        """The networks this loss trains by role: ``"actor"``, then each critic it has.
+
+        The names are those of the loss terms and diagnostics (``loss_critic_oracle``):
+        ``"oracle"`` for ``V(h, s)`` (or ``V(s)``), ``"standard"`` for ``V(h)``.
+        """
+        return {"actor": self.actor_network, **{c: self.critic_network(c) for c in self.critics}}
 
     @property
     def in_keys(self) -> list[NestedKey]:

@@ -15,7 +15,7 @@ from torchrl.objectives.value import ValueEstimatorBase
 from torchrl_dcrl.objectives.functional import (
     check_inputs,
     check_unit_interval,
-    dual_generalized_advantage_estimate,
+    dual_advantage,
     generalized_advantage_estimate,
 )
 from torchrl_dcrl.objectives.schedules import BetaSchedule
@@ -253,9 +253,18 @@ class DualGAE(ValueEstimatorBase):
             raise ValueError(f"frames must be >= 0, got {frames}")
         self.frames.fill_(int(frames))
 
-    def _scheduled_beta(self, oracle_advantage: torch.Tensor, standard_advantage: torch.Tensor):
-        beta = self.schedule(int(self.frames), oracle_advantage, standard_advantage)
-        self.beta.fill_(beta)
+    def current_beta(
+        self, oracle_advantage: torch.Tensor, standard_advantage: torch.Tensor
+    ) -> torch.Tensor:
+        """The base beta for this batch: the constant one, or the schedule's (then kept).
+
+        A schedule reads the frame count of :meth:`set_frames` and, for an adaptive rule, the
+        batch's two advantages before the clip; its value is written to the ``beta`` buffer,
+        which the loss logs.
+        """
+        if self.schedule is not None:
+            self.beta.fill_(self.schedule(int(self.frames), oracle_advantage, standard_advantage))
+            check_unit_interval("the beta schedule's value", self.beta)
         return self.beta
 
     @classmethod
@@ -345,43 +354,34 @@ class DualGAE(ValueEstimatorBase):
                     tensordict.set(_next_key(value_key), next_value)
                 values[critic] = value, next_value
 
-            if len(self.critics) == 2:
-                out = dual_generalized_advantage_estimate(
-                    self.gamma,
-                    self.lmbda,
-                    self.beta if self.schedule is None else self._scheduled_beta,
-                    *values["oracle"],
-                    *values["standard"],
-                    reward,
-                    done,
-                    terminated,
-                    clip_beta=self.clip_beta,
+            check_inputs(
+                time_dim,
+                reward=reward,
+                **{
+                    name: value
+                    for c in self.critics
+                    for name, value in zip(
+                        (f"{c}_value", f"next_{c}_value"), values[c], strict=True
+                    )
+                },
+                done=done,
+                terminated=terminated,
+            )
+            # each critic's own GAE over the same steps (eq. 1-2) and its lambda-return (eq. 5)
+            advantages, targets = {}, {}
+            for critic in self.critics:
+                advantages[critic], targets[critic] = generalized_advantage_estimate(
+                    self.gamma, self.lmbda, *values[critic], reward, done, terminated,
                     time_dim=time_dim,
-                )
-                advantages = {"oracle": out.oracle_advantage, "standard": out.standard_advantage}
-                targets = {"oracle": out.oracle_value_target, "standard": out.standard_value_target}
-                advantage, beta = out.advantage, out.beta
+                )  # fmt: skip
+            if len(self.critics) == 2:
+                beta = self.current_beta(advantages["oracle"], advantages["standard"])
+                advantage, beta = dual_advantage(
+                    advantages["oracle"], advantages["standard"], beta, self.clip_beta
+                )  # eq. 3-4
             else:
                 (critic,) = self.critics
-                value, next_value = values[critic]
-                check_inputs(
-                    time_dim,
-                    reward=reward,
-                    **{f"{critic}_value": value, f"next_{critic}_value": next_value},
-                    done=done,
-                    terminated=terminated,
-                )
-                advantage, target = generalized_advantage_estimate(
-                    self.gamma,
-                    self.lmbda,
-                    value,
-                    next_value,
-                    reward,
-                    done,
-                    terminated,
-                    time_dim=time_dim,
-                )
-                advantages, targets = {critic: advantage}, {critic: target}
+                advantage = advantages[critic]
                 # The single-critic baselines: only V(h) is beta = 1, only V(h, s) is beta = 0.
                 beta = torch.full_like(advantage, 1.0 if critic == "standard" else 0.0)
 

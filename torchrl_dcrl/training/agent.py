@@ -11,6 +11,7 @@ from torchrl.modules import ProbabilisticActor
 
 from torchrl_dcrl.envs import make_env
 from torchrl_dcrl.modules import (
+    LinearDecay,
     OracleGuidance,
     RecordRecurrentStates,
     collector_policy,
@@ -20,6 +21,7 @@ from torchrl_dcrl.modules import (
     make_oracle_guiding_actor,
     make_state_critic,
     observation_keys,
+    set_keep_probability,
 )
 from torchrl_dcrl.objectives import (
     AdaptiveBeta,
@@ -27,14 +29,16 @@ from torchrl_dcrl.objectives import (
     ConstantBeta,
     CosineBeta,
     DualCriticLoss,
+    DualGAE,
     LinearBeta,
 )
 from torchrl_dcrl.training.config import ConfigError, TrainConfig, env_kwargs
 
 __all__ = ["Agent", "beta_schedule", "build_agent"]
 
-#: algorithm -> (oracle slot, standard slot): "hs" is V(h, s), "h" is V(h), "s" is V(s).
-CRITICS = {
+#: algorithm -> the kind of critic in (the oracle slot, the standard slot): "hs" is V(h, s), "h"
+#: is V(h), "s" is V(s), None an empty slot.
+CRITIC_KINDS = {
     "recurrent": (None, "h"),
     "aac": ("s", None),
     "uaac": ("hs", None),
@@ -47,10 +51,12 @@ CRITICS = {
 
 @dataclass
 class Agent:
-    """The networks of one method, the policy to collect with, and its loss.
+    """The networks of one method, the policy to collect with, its loss and its schedules.
 
     The policy is the actor alone; ``memory`` writes the critics' recurrent states into each
-    collected batch before the advantages are computed.
+    collected batch before the advantages are computed. What changes with the frames seen is
+    the agent's own business: :meth:`advance` moves a beta schedule and Oracle Guiding's
+    keep-probability, :meth:`deploy` readies the actor to act without the state.
     """
 
     actor: ProbabilisticActor
@@ -59,11 +65,35 @@ class Agent:
     policy: TensorDictSequential
     memory: RecordRecurrentStates
     loss: DualCriticLoss
+    #: Oracle Guiding's keep-probability against frames (None for the other methods)
+    guide_schedule: LinearDecay | None = None
 
     @property
     def guided(self) -> bool:
         """Whether the actor reads the state through Oracle Guiding's mask."""
         return any(isinstance(m, OracleGuidance) for m in self.actor.modules())
+
+    def advance(self, frames: int) -> dict[str, float]:
+        """Set what depends on the frames collected so far; return it as metrics.
+
+        A beta schedule reads the count at the next advantage estimate; Oracle Guiding's
+        keep-probability (``keep_probability`` in the returned metrics) applies from the next
+        collected step on (the losses reuse the masks recorded while acting).
+        """
+        estimator = self.loss.value_estimator
+        if isinstance(estimator, DualGAE) and estimator.schedule is not None:
+            estimator.set_frames(frames)
+        if self.guide_schedule is None:
+            return {}
+        keep = self.guide_schedule(frames)
+        set_keep_probability(self.actor, keep)
+        return {"keep_probability": keep}
+
+    def deploy(self) -> ProbabilisticActor:
+        """The actor, readied to act without the state (Oracle Guiding's mask closed)."""
+        if self.guided:
+            set_keep_probability(self.actor, 0.0)
+        return self.actor
 
 
 def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict):
@@ -136,7 +166,7 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
     encoder = encoder_options(config)
     actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden, encoder=encoder)
-    oracle_kind, standard_kind = CRITICS[config.algo]
+    oracle_kind, standard_kind = CRITIC_KINDS[config.algo]
     oracle = _critic(oracle_kind, "oracle", spec, keys, hidden, encoder)
     standard = _critic(standard_kind, "standard", spec, keys, hidden, encoder)
     loss = DualCriticLoss(
@@ -154,4 +184,7 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     )
     loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
     memory = RecordRecurrentStates(oracle, standard)
-    return Agent(actor, oracle, standard, collector_policy(actor), memory, loss)
+    guide = None
+    if config.algo == "oracle_guiding":
+        guide = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
+    return Agent(actor, oracle, standard, collector_policy(actor), memory, loss, guide)

@@ -1,14 +1,35 @@
-"""Atomic checkpoints, and trimming metrics back to a checkpoint on resume."""
+"""Checkpoints: what one holds, writing it atomically, and resuming a run from it.
+
+A checkpoint holds the run's config, its progress (frames, updates, recent returns), every
+network and the optimizer (the loss's ``state_dict`` holds all networks and a beta schedule's
+state), and the RNG states of torch, numpy and Python (:func:`run_checkpoint`). A resumed run
+(:func:`resume_config`) must agree with it on every identity setting and takes the others from
+the flags given; :func:`restore` loads the networks, the optimizer and the RNGs back.
+"""
 
 from __future__ import annotations
 
 import os
+import random
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
-__all__ = ["CHECKPOINT", "CheckpointError", "load_checkpoint", "save_checkpoint", "trim_scalars"]
+from torchrl_dcrl import __version__
+from torchrl_dcrl.training.config import TrainConfig, flag, identity_fields
+
+__all__ = [
+    "CHECKPOINT",
+    "CheckpointError",
+    "load_checkpoint",
+    "restore",
+    "resume_config",
+    "run_checkpoint",
+    "save_checkpoint",
+    "trim_scalars",
+]
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT = 1
@@ -25,8 +46,6 @@ def save_checkpoint(log_dir: str | Path, state: dict[str, Any]) -> Path:
     failed write (a full disk) removes the partial temp file and raises
     :class:`CheckpointError`; the previous checkpoint stays whole and loadable.
     """
-    from torchrl_dcrl import __version__
-
     path = Path(log_dir) / CHECKPOINT
     tmp = path.with_suffix(".pt.tmp")
     try:
@@ -72,3 +91,88 @@ def trim_scalars(scalars_dir: str | Path, max_step: int) -> None:
         tmp = path.with_suffix(".csv.tmp")
         tmp.write_text("".join(row + "\n" for row in kept))
         os.replace(tmp, path)
+
+
+def run_checkpoint(
+    config: TrainConfig, progress: dict[str, Any], loss: torch.nn.Module, optimizer
+) -> dict[str, Any]:
+    """What :func:`save_checkpoint` writes for a run: config, progress, networks, RNG states."""
+    return {
+        "config": config.to_dict(),
+        **progress,
+        "loss": loss.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "rng": {
+            "torch": torch.get_rng_state(),
+            "numpy": np.random.get_state(),
+            "python": random.getstate(),
+        },
+    }
+
+
+def resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
+    """The config of the run at ``config.resume``, and its checkpoint.
+
+    The checkpoint's config, with the settings ``config`` was given on purpose
+    (``config.given``: the flags typed) laid over it; an identity setting given with another
+    value than the checkpoint's is an error.
+
+    Raises:
+        CheckpointError: no readable checkpoint, or a given identity setting differs (named,
+            with both values).
+    """
+    state = load_checkpoint(config.resume)
+    stored = TrainConfig(**state["config"])
+    identity = identity_fields()
+    clashes = [
+        f for f in identity if f in config.given and getattr(config, f) != getattr(stored, f)
+    ]
+    if clashes:
+        details = ", ".join(
+            f"--{flag(f)} {getattr(stored, f)!r} (got {getattr(config, f)!r})" for f in clashes
+        )
+        raise CheckpointError(f"{config.resume} was trained with {details}")
+    for name in config.given - set(identity) - {"resume", "log_dir"}:
+        setattr(stored, name, getattr(config, name))
+    stored.resume, stored.log_dir = config.resume, config.resume
+    return stored.validate(), state
+
+
+def _network_mismatch(expected: dict[str, torch.Tensor], stored: dict[str, Any]) -> str:
+    """What differs between the agent's parameters and a checkpoint's, in a few words."""
+    missing = sorted(set(expected) - set(stored))
+    unexpected = sorted(set(stored) - set(expected))
+    shapes = [
+        f"{k} {tuple(stored[k].shape)} here {tuple(v.shape)}"
+        for k, v in expected.items()
+        if k in stored and hasattr(stored[k], "shape") and stored[k].shape != v.shape
+    ]
+    parts = []
+    for label, items in (("missing", missing), ("unexpected", unexpected), ("shapes", shapes)):
+        if items:
+            more = f" and {len(items) - 3} more" if len(items) > 3 else ""
+            parts.append(f"{label}: {', '.join(items[:3])}{more}")
+    return "; ".join(parts)
+
+
+def restore(loss: torch.nn.Module, optimizer, state: dict[str, Any]) -> None:
+    """Load a checkpoint's networks, optimizer and RNG states into a freshly built run.
+
+    Raises:
+        CheckpointError: the checkpoint's networks differ from ``loss``'s (what differs is
+            named) or do not load.
+    """
+    differs = _network_mismatch(loss.state_dict(), state.get("loss", {}))
+    if differs:
+        raise CheckpointError(
+            f"the checkpoint's networks differ from this agent's ({differs}); it was written by "
+            f"torchrl-dcrl {state.get('package_version', 'before 0.1.0')}, this is {__version__}"
+        )
+    try:
+        loss.load_state_dict(state["loss"])
+        optimizer.load_state_dict(state["optimizer"])
+    except (RuntimeError, KeyError, ValueError) as err:
+        raise CheckpointError(f"the checkpoint does not fit this agent ({err})") from err
+    torch.set_rng_state(state["rng"]["torch"])
+    np.random.set_state(state["rng"]["numpy"])
+    random.setstate(state["rng"]["python"])

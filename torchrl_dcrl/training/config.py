@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import difflib
-import sys
-import textwrap
 import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
@@ -14,12 +11,10 @@ from typing import Any, Literal
 __all__ = [
     "ALGORITHMS",
     "ConfigError",
-    "OneLineParser",
     "TrainConfig",
     "a2c_defaults",
     "choices",
     "env_kwargs",
-    "parse_args",
     "ppo_defaults",
 ]
 
@@ -31,45 +26,90 @@ class ConfigError(ValueError):
     """A bad configuration value; the message names the option."""
 
 
-def _help(text: str, **kwargs: Any) -> Any:
-    return field(metadata={"help": text}, **kwargs)
+#: ``--help``'s sections, in order; each field names its own (``group`` in its metadata)
+METHOD = "method"
+ENVIRONMENT = "environment"
+OPTIMIZATION = "optimization"
+LOGGING = "logging and checkpoints"
+COLLECTION = "collection, threads and distribution"
+FLAG_GROUPS = (METHOD, ENVIRONMENT, OPTIMIZATION, LOGGING, COLLECTION)
+
+
+def _help(text: str, *, group: str, identity: bool = False, **kwargs: Any) -> Any:
+    """A config field with its ``--help`` text, its section, and whether it defines the run.
+
+    ``identity``: a resumed run must agree with its checkpoint on the field (the method, the
+    env, the seed, the networks' shapes); the others (the budget, the logger) may change.
+    """
+    return field(metadata={"help": text, "group": group, "identity": identity}, **kwargs)
 
 
 @dataclass
 class TrainConfig:
     """Every setting of a run. The recipes only change the defaults (PPO vs A2C)."""
 
-    env: str = _help("environment id (MiniGrid-*, MiniWorld-*, popgym-*)", default="")
-    algo: str = _help(f"method: one of {', '.join(ALGORITHMS)}", default="dcrl")
-    objective: Literal["ppo", "a2c"] = _help("policy objective", default="ppo")
+    env: str = _help(
+        "environment id (MiniGrid-*, MiniWorld-*, popgym-*)",
+        group=ENVIRONMENT,
+        identity=True,
+        default="",
+    )
+    algo: str = _help(
+        f"method: one of {', '.join(ALGORITHMS)}", group=METHOD, identity=True, default="dcrl"
+    )
+    objective: Literal["ppo", "a2c"] = _help(
+        "policy objective", group=OPTIMIZATION, identity=True, default="ppo"
+    )
     beta: float = _help(
         "DCRL's weight of the standard critic, in [0, 1] (with a linear or cosine schedule: "
         "its start)",
+        group=METHOD,
+        identity=True,
         default=0.5,
     )
     beta_schedule: Literal["constant", "linear", "cosine", "adaptive"] = _help(
         "constant: --beta throughout; linear/cosine: from --beta to --beta-end over "
         "--total-frames; adaptive: the minimum-variance weight of the two advantages per batch, "
         "clipped to [--beta-min, --beta-max] (docs/algorithm.md). DCRL's clip stays on top",
+        group=METHOD,
+        identity=True,
         default="constant",
     )
-    beta_end: float = _help("final beta of a linear or cosine schedule", default=1.0)
-    beta_min: float = _help("adaptive beta: smallest value", default=0.0)
-    beta_max: float = _help("adaptive beta: largest value", default=1.0)
-    total_frames: int = _help(
-        "environment frames to train for (rounded up to whole batches)", default=200_000
+    beta_end: float = _help(
+        "final beta of a linear or cosine schedule", group=METHOD, identity=True, default=1.0
     )
-    num_envs: int = _help("environments stepped in parallel", default=16)
-    steps_per_env: int = _help("steps per env per batch (update)", default=128)
-    agent_view_size: int = _help("MiniGrid egocentric view side (odd)", default=3)
+    beta_min: float = _help(
+        "adaptive beta: smallest value", group=METHOD, identity=True, default=0.0
+    )
+    beta_max: float = _help(
+        "adaptive beta: largest value", group=METHOD, identity=True, default=1.0
+    )
+    total_frames: int = _help(
+        "environment frames to train for (rounded up to whole batches)",
+        group=OPTIMIZATION,
+        default=200_000,
+    )
+    num_envs: int = _help(
+        "environments stepped in parallel", group=ENVIRONMENT, identity=True, default=16
+    )
+    steps_per_env: int = _help(
+        "steps per env per batch (update)", group=OPTIMIZATION, identity=True, default=128
+    )
+    agent_view_size: int = _help(
+        "MiniGrid egocentric view side (odd)", group=ENVIRONMENT, identity=True, default=3
+    )
     miniworld_state: Literal["top_view", "vector"] = _help(
         "MiniWorld's privileged state: top_view, the overhead map rendered at the observation's "
         "size (the paper's); vector, the agent's pose and the movable objects' positions",
+        group=ENVIRONMENT,
+        identity=True,
         default="top_view",
     )
     obs_size: str = _help(
         "MiniWorld: the first-person view (and top view) as HEIGHTxWIDTH pixels; MiniWorld's "
         "own is 60x80. The renderer's cost grows with it",
+        group=ENVIRONMENT,
+        identity=True,
         default="60x80",
     )
     previous_action: Literal["auto", "on", "off"] = _help(
@@ -77,78 +117,111 @@ class TrainConfig:
         "POPGym marks obs_requires_prev_action (MultiarmedBandit, Battleship, Concentration, "
         "MineSweeper), which cannot be solved without it; on: every env, as POPGym's own "
         "baselines feed it; off: none",
+        group=ENVIRONMENT,
         default="auto",
     )
-    seed: int = _help("seed of the networks, the envs and the sampling", default=0)
-    gamma: float = _help("discount", default=0.99)
-    lmbda: float = _help("GAE lambda", default=0.95)
-    lr: float = _help("learning rate", default=1e-3)
-    optimizer: Literal["adam", "rmsprop"] = _help("optimizer", default="adam")
-    optimizer_eps: float = _help("optimizer epsilon", default=1e-8)
-    rmsprop_alpha: float = _help("RMSprop smoothing", default=0.99)
-    max_grad_norm: float = _help("gradient-norm clip", default=0.5)
+    seed: int = _help(
+        "seed of the networks, the envs and the sampling",
+        group=ENVIRONMENT,
+        identity=True,
+        default=0,
+    )
+    gamma: float = _help("discount", group=OPTIMIZATION, identity=True, default=0.99)
+    lmbda: float = _help("GAE lambda", group=OPTIMIZATION, identity=True, default=0.95)
+    lr: float = _help("learning rate", group=OPTIMIZATION, default=1e-3)
+    optimizer: Literal["adam", "rmsprop"] = _help("optimizer", group=OPTIMIZATION, default="adam")
+    optimizer_eps: float = _help("optimizer epsilon", group=OPTIMIZATION, default=1e-8)
+    rmsprop_alpha: float = _help("RMSprop smoothing", group=OPTIMIZATION, default=0.99)
+    max_grad_norm: float = _help("gradient-norm clip", group=OPTIMIZATION, default=0.5)
     grad_clip: Literal["per_network", "global"] = _help(
         "per_network: the actor and each critic clip their own gradient to --max-grad-norm, so "
         "one network's gradient never shrinks another's step; global: one clip over all "
         "parameters together (this library before 0.2)",
+        group=OPTIMIZATION,
         default="per_network",
     )
-    entropy_coeff: float = _help("entropy bonus weight", default=0.01)
-    critic_coeff: float = _help("weight of each critic's loss", default=0.5)
-    epochs: int = _help("PPO epochs per batch", default=4)
-    minibatch_size: int = _help("PPO minibatch size in frames", default=256)
+    entropy_coeff: float = _help("entropy bonus weight", group=OPTIMIZATION, default=0.01)
+    critic_coeff: float = _help("weight of each critic's loss", group=OPTIMIZATION, default=0.5)
+    epochs: int = _help("PPO epochs per batch", group=OPTIMIZATION, default=4)
+    minibatch_size: int = _help("PPO minibatch size in frames", group=OPTIMIZATION, default=256)
     sequence_length: int = _help(
         "PPO: the batch is cut into slices of this many steps (each starts from the stored "
         "recurrent state); must divide --steps-per-env",
+        group=OPTIMIZATION,
+        identity=True,
         default=32,
     )
-    clip_epsilon: float = _help("PPO ratio clip", default=0.2)
-    normalize_advantage: bool = _help("standardize the advantage per minibatch", default=False)
-    hidden_size: int = _help("LSTM and embedding width", default=64)
+    clip_epsilon: float = _help("PPO ratio clip", group=OPTIMIZATION, default=0.2)
+    normalize_advantage: bool = _help(
+        "standardize the advantage per minibatch", group=OPTIMIZATION, default=False
+    )
+    hidden_size: int = _help("LSTM and embedding width", group=METHOD, identity=True, default=64)
     grid_coding: Literal["scale", "embed", "raw"] = _help(
         "how integer-coded grids (MiniGrid views and full grids) enter the conv: scale: each "
         "channel's codes to [0, 1] from the spec's bounds; embed: a learned table per channel "
         "(BabyAI's models); raw: the codes as floats (the DCRL authors' input, for comparison)",
+        group=METHOD,
+        identity=True,
         default="scale",
     )
     embedding_norm: Literal["layer", "layer_linear", "none"] = _help(
         "layer: Linear + LayerNorm + ReLU in every encoder's projection, so embeddings have a "
         "fixed scale in front of the tanh heads and the LSTMs; layer_linear: Linear + "
         "LayerNorm (zero mean, unit variance); none: Linear + ReLU",
+        group=METHOD,
+        identity=True,
         default="layer",
     )
     observation_keys: str = _help(
         "comma-separated observations the networks read (default: all the env gives; "
         "'observation' alone on MiniGrid drops the heading, as the authors' code reads the "
         "image only)",
+        group=METHOD,
+        identity=True,
         default="",
     )
     guide_decay_fraction: float = _help(
         "oracle guiding: fraction of training over which the state's keep-probability decays "
         "linearly from 1 to 0",
+        group=METHOD,
         default=0.5,
     )
-    eval_episodes: int = _help("episodes of the final evaluation (without the state)", default=100)
-    log_dir: str = _help("where logs, checkpoints and summary.json go", default="runs/default")
-    logger: Literal["csv", "tensorboard", "wandb"] = _help("metrics backend", default="csv")
-    checkpoint_every: int = _help("updates between checkpoints", default=10)
-    resume: str = _help("continue the run whose log dir this is", default="")
+    eval_episodes: int = _help(
+        "episodes of the final evaluation (without the state)", group=ENVIRONMENT, default=100
+    )
+    log_dir: str = _help(
+        "where logs, checkpoints and summary.json go", group=LOGGING, default="runs/default"
+    )
+    logger: Literal["csv", "tensorboard", "wandb"] = _help(
+        "metrics backend", group=LOGGING, default="csv"
+    )
+    checkpoint_every: int = _help("updates between checkpoints", group=LOGGING, default=10)
+    resume: str = _help("continue the run whose log dir this is", group=LOGGING, default="")
     collector: Literal["single", "async", "multi", "ray"] = _help(
         "single: one process, collection and learning take turns; async: one collector "
         "process collects the next batch while the learner updates on this one (the policy "
         "that collects lags the learner by at most one update; docs/training.md); multi: "
         "worker processes, synchronous (MultiCollector); ray: remote workers on a Ray cluster "
         "(RayCollector; needs the [distributed] extra)",
+        group=COLLECTION,
         default="single",
     )
-    num_workers: int = _help("collector workers with --collector multi or ray", default=2)
+    num_workers: int = _help(
+        "collector workers with --collector multi or ray", group=COLLECTION, default=2
+    )
     ray_address: str = _help(
         "--collector ray: the cluster to join (default: start a local one on loopback)",
+        group=COLLECTION,
         default="",
     )
-    threads: int = _help("torch threads of the learner (0: torch's default)", default=0)
-    device: str = _help("torch device", default="cpu")
-    progress: bool = _help("show a progress bar", default=True)
+    threads: int = _help(
+        "torch threads of the learner (0: torch's default)", group=COLLECTION, default=0
+    )
+    device: str = _help("torch device", group=COLLECTION, default="cpu")
+    progress: bool = _help("show a progress bar", group=LOGGING, default=True)
+    #: the fields set on purpose (the flags typed on the command line): a resumed run takes
+    #: these from this config and the others from its checkpoint. Not a flag, not saved.
+    given: frozenset[str] = field(default=frozenset(), repr=False, metadata={"cli": False})
 
     def validate(self) -> TrainConfig:
         """Raise :class:`ConfigError` naming the first bad option."""
@@ -157,7 +230,7 @@ class TrainConfig:
         for name, allowed in choices().items():
             if getattr(self, name) not in allowed:
                 raise ConfigError(
-                    f"--{_flag(name)} must be {_either(allowed)}, got {getattr(self, name)!r}"
+                    f"--{flag(name)} must be {_either(allowed)}, got {getattr(self, name)!r}"
                 )
         if self.beta_min > self.beta_max:
             raise ConfigError(f"--beta-min {self.beta_min} exceeds --beta-max {self.beta_max}")
@@ -172,7 +245,7 @@ class TrainConfig:
         ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
-                raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {value}")
+                raise ConfigError(f"--{flag(name)} must lie in [0, 1], got {value}")
         for name in (
             "total_frames",
             "num_envs",
@@ -185,7 +258,7 @@ class TrainConfig:
             "num_workers",
         ):
             if getattr(self, name) < 1:
-                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"--{flag(name)} must be >= 1, got {getattr(self, name)}")
         _obs_size(self.obs_size)
         if self.threads < 0:
             raise ConfigError(f"--threads must be >= 0, got {self.threads}")
@@ -212,8 +285,10 @@ class TrainConfig:
         return self.num_envs * self.steps_per_env
 
     def to_dict(self) -> dict[str, Any]:
-        """The config as plain data (for JSON)."""
-        return dataclasses.asdict(self)
+        """The config as plain data (for JSON): every setting, without :attr:`given`."""
+        out = dataclasses.asdict(self)
+        del out["given"]
+        return out
 
 
 def ppo_defaults(**overrides: Any) -> dict[str, Any]:
@@ -321,8 +396,57 @@ def require_ray(what: str):
     return ray
 
 
-def _flag(name: str) -> str:
+def flag(name: str) -> str:
+    """A field's command-line flag without its dashes: ``total_frames`` -> ``total-frames``."""
     return name.replace("_", "-")
+
+
+def settings() -> list[dataclasses.Field]:
+    """The fields of :class:`TrainConfig` that are settings (flags), in order."""
+    return [f for f in fields(TrainConfig) if f.metadata.get("cli", True)]
+
+
+def identity_fields() -> tuple[str, ...]:
+    """The settings a resumed run must share with its checkpoint (``identity`` metadata).
+
+    Examples:
+        >>> "seed" in identity_fields() and "total_frames" not in identity_fields()
+        True
+    """
+    return tuple(f.name for f in settings() if f.metadata["identity"])
+
+
+def parse_value(name: str, text: str) -> Any:
+    """The typed value of setting ``name`` from its text.
+
+    The one conversion of text to settings: the command line's types and the sweep's
+    overrides both come from the field's type hint.
+
+    Raises:
+        ConfigError: ``name`` is no setting, or ``text`` is not of its type (both named).
+
+    Examples:
+        >>> parse_value("lr", "3e-4"), parse_value("normalize_advantage", "true")
+        (0.0003, True)
+    """
+    kinds = {f.name: setting_type(f) for f in settings()}
+    if name not in kinds:
+        raise ConfigError(f"unknown option {name!r} (see recipes/ppo_dcrl.py --help)")
+    kind = kinds[name]
+    try:
+        if kind is bool:
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1")
+        return kind(text)
+    except ValueError:
+        raise ConfigError(f"--{flag(name)} expects a {kind.__name__}, got {text!r}") from None
+
+
+def setting_type(f: dataclasses.Field) -> type:
+    """The Python type a setting's text converts to (a ``Literal`` of strings is ``str``)."""
+    hint = typing.get_type_hints(TrainConfig)[f.name]
+    return hint if hint in (bool, int, float) else str
 
 
 def choices() -> dict[str, tuple[str, ...]]:
@@ -346,105 +470,3 @@ def choices() -> dict[str, tuple[str, ...]]:
 def _either(allowed: tuple[str, ...]) -> str:
     """``('a', 'b', 'c')`` as ``"a, b or c"``."""
     return f"{', '.join(allowed[:-1])} or {allowed[-1]}" if len(allowed) > 1 else allowed[0]
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line (no usage block), exit status 2.
-
-    Examples:
-        >>> parser = OneLineParser(prog="evaluate.py")
-        >>> _ = parser.add_argument("--episodes", type=int)
-        >>> parser.parse_args(["--episodes", "3"]).episodes
-        3
-    """
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        """Print ``<prog>: error: <message> (see --help)`` and exit with status 2."""
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-#: ``--help``'s sections: every TrainConfig field in one of them (a test checks)
-FLAG_GROUPS = {
-    "method": ("algo", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
-               "guide_decay_fraction", "hidden_size", "grid_coding", "embedding_norm",
-               "observation_keys"),
-    "environment": ("env", "agent_view_size", "miniworld_state", "obs_size", "previous_action",
-                    "num_envs", "seed", "eval_episodes"),
-    "optimization": ("objective", "total_frames", "steps_per_env", "gamma", "lmbda", "lr",
-                     "optimizer", "optimizer_eps", "rmsprop_alpha", "max_grad_norm", "grad_clip",
-                     "entropy_coeff", "critic_coeff", "epochs", "minibatch_size",
-                     "sequence_length", "clip_epsilon", "normalize_advantage"),
-    "logging and checkpoints": ("log_dir", "logger", "checkpoint_every", "resume", "progress"),
-    "collection, threads and distribution": ("collector", "num_workers", "ray_address",
-                                              "threads", "device"),
-}  # fmt: skip
-
-DESCRIPTION = (
-    "Train the actor and critics of --algo on --env, evaluate the actor on envs that hold no "
-    "state, and write to --log-dir: metrics/ (CSV), checkpoint.pt, config.json, summary.json, "
-    "learning_curve.png and health.png. --resume DIR continues a stopped run."
-)
-
-
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults in every flag's help; the description and the examples as written."""
-
-
-def parse_args(
-    argv: list[str] | None = None,
-    defaults: dict[str, Any] | None = None,
-    prog: str | None = None,
-    examples: str = "",
-) -> TrainConfig:
-    """Build a validated :class:`TrainConfig` from the command line.
-
-    Every field is a ``--flag`` (``--total-frames``, ``--no-progress``...), grouped in
-    ``--help`` by :data:`FLAG_GROUPS`; ``defaults`` overrides the dataclass defaults;
-    ``examples`` ends ``--help``. Bad values exit with status 2 and a one-line message.
-    """
-    defaults = {**(defaults or {})}
-    parser = OneLineParser(
-        prog=prog,
-        usage="%(prog)s [--flag value ...]  (every flag below; none is required)",
-        description=textwrap.fill(DESCRIPTION, 79),
-        epilog=f"examples:\n{examples}" if examples else None,
-        formatter_class=_HelpFormatter,
-    )
-    groups = {
-        name: parser.add_argument_group(title) for title, names in FLAG_GROUPS.items()
-        for name in names
-    }  # fmt: skip
-    allowed = choices()
-    for f in fields(TrainConfig):
-        default = defaults.get(f.name, f.default)
-        flag = f"--{_flag(f.name)}"
-        if f.type in ("bool", bool):
-            groups[f.name].add_argument(
-                flag,
-                default=default,
-                action=argparse.BooleanOptionalAction,
-                help=f.metadata["help"],
-            )
-            continue
-        kind = {"int": int, "float": float}.get(str(f.type), str)
-        groups[f.name].add_argument(
-            flag,
-            type=kind,
-            default=default,
-            choices=allowed.get(f.name),
-            help=f.metadata["help"],
-        )
-    args = parser.parse_args(argv)
-    config = TrainConfig(**vars(args))
-    given = {token.split("=", 1)[0] for token in (sys.argv[1:] if argv is None else argv)}
-    # the flags the user typed: a resumed run keeps its checkpoint's values for the others
-    config.explicit = {
-        f.name
-        for f in fields(TrainConfig)
-        if {f"--{_flag(f.name)}", f"--no-{_flag(f.name)}"} & given
-    }
-    try:
-        return config.validate()
-    except ConfigError as err:
-        parser.exit(2, f"{parser.prog}: error: {err}\n")
-    return config  # pragma: no cover

@@ -18,6 +18,9 @@ from torchrl_dcrl.envs import (
     success_threshold,
 )
 from torchrl_dcrl.modules import recurrent_primers
+from torchrl_dcrl.training.agent import build_agent
+from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
+from torchrl_dcrl.training.config import TrainConfig
 
 __all__ = ["deployment_env", "evaluate", "load_trained_actor", "success_text"]
 
@@ -36,11 +39,6 @@ def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
         CheckpointError: no readable checkpoint in ``run_dir``, or one that does not fit its
             own config.
     """
-    from torchrl_dcrl.modules import set_keep_probability
-    from torchrl_dcrl.training.agent import build_agent
-    from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
-    from torchrl_dcrl.training.config import TrainConfig
-
     state = load_checkpoint(run_dir)
     config = TrainConfig(**state["config"])
     agent = build_agent(config, env)
@@ -50,9 +48,7 @@ def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
         raise CheckpointError(
             f"the checkpoint in {run_dir} does not fit its config ({err})"
         ) from err
-    if agent.guided:
-        set_keep_probability(agent.actor, 0.0)
-    return agent.actor.eval(), config, state
+    return agent.deploy().eval(), config, state
 
 
 def deployment_env(

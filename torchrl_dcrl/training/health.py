@@ -22,13 +22,14 @@ import torch
 from torch import nn
 
 __all__ = [
+    "HEALTH_METRICS",
     "SATURATION_THRESHOLD",
+    "HealthMonitor",
     "HeadSaturation",
     "MonteCarloReturns",
     "SaturationAlarm",
     "EntropyAlarm",
     "clip_grad_norms",
-    "loss_networks",
     "network_parameters",
     "tanh_heads",
 ]
@@ -37,19 +38,11 @@ __all__ = [
 SATURATION_THRESHOLD = 2.0
 
 
-def loss_networks(loss: nn.Module) -> dict[str, nn.Module]:
-    """``{"actor": ..., "oracle": ..., "standard": ...}``: the networks a DualCriticLoss holds."""
-    networks = {"actor": loss.actor_network}
-    for critic in getattr(loss, "critics", ()):
-        networks[critic] = loss.critic_network(critic)
-    return networks
-
-
 def network_parameters(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
-    """The trainable parameters of each of :func:`loss_networks`; each appears once."""
+    """The trainable parameters of each of a DualCriticLoss's ``networks``; each appears once."""
     return {
         name: [p for p in net.parameters() if p.requires_grad]
-        for name, net in loss_networks(loss).items()
+        for name, net in loss.networks.items()
     }
 
 
@@ -301,3 +294,94 @@ class MonteCarloReturns:
         values, returns = np.asarray(pairs).T
         spread = returns.var()
         return float(1 - (returns - values).var() / spread) if spread > 0 else None
+
+
+#: Metrics summarized under ``"health"`` in summary.json (docs/training.md, "Training health").
+HEALTH_METRICS = ("grad_norm", "saturation_", "mc_explained_variance_", "entropy")
+
+
+class HealthMonitor:
+    """A run's training health: each critic against Monte-Carlo returns, the alarms, a history.
+
+    :meth:`observe` takes each batch (with the values the update wrote) and the update's
+    metrics, and returns the metrics with each critic's Monte-Carlo explained variance added,
+    and the warnings this update raised (a head saturated for too long, a collapsed policy).
+    :meth:`summary` is what summary.json keeps under ``"health"``.
+
+    Args:
+        gamma: the critics' discount.
+        critics: the critics whose values the batches hold (``"oracle"``, ``"standard"``).
+        actions: the number of discrete actions (the entropy's maximum), if known.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> monitor = HealthMonitor(gamma=0.5, critics=["standard"], actions=7)
+        >>> batch = TensorDict({
+        ...     "standard_value": torch.tensor([[[1.0], [2.0]]]),
+        ...     ("next", "reward"): torch.tensor([[[0.0], [1.0]]]),
+        ...     ("next", "done"): torch.tensor([[[False], [True]]]),
+        ... }, batch_size=[1, 2])
+        >>> metrics, warnings = monitor.observe(
+        ...     batch, {"entropy": 1.9}, updates=1, frames=2, total_frames=100)
+        >>> metrics, warnings, monitor.summary()["degenerate"]
+        ({'entropy': 1.9}, [], False)
+    """
+
+    def __init__(self, gamma: float, critics, actions: int | None = None) -> None:
+        self.critics = tuple(critics)
+        self.returns = MonteCarloReturns(gamma)
+        self.saturation = SaturationAlarm()
+        self.entropy = EntropyAlarm(actions)
+        #: each health metric's value at every update, in order
+        self.history: dict[str, list[float]] = {}
+
+    def reset(self) -> None:
+        """The envs were reset (a new collection): forget the episodes under way."""
+        self.returns.reset()
+
+    def observe(
+        self,
+        batch,
+        metrics: dict[str, float],
+        *,
+        updates: int,
+        frames: int,
+        total_frames: int,
+    ) -> tuple[dict[str, float], list[str]]:
+        """Take one update's batch and metrics; return the new metrics and the warnings.
+
+        The new metrics are ``metrics`` and each critic's Monte-Carlo explained variance.
+        """
+        out = dict(metrics)
+        self.returns.add(batch, self.critics)  # the values the update wrote
+        for critic in self.critics:
+            ev = self.returns.explained_variance(critic)
+            if ev is not None:
+                out[f"mc_explained_variance_{critic}"] = ev
+        for key, value in out.items():
+            if key.startswith(HEALTH_METRICS):
+                self.history.setdefault(key, []).append(value)
+        saturation = {
+            k.removeprefix("saturation_"): v for k, v in out.items() if k.startswith("saturation_")
+        }
+        warnings = self.saturation.update(saturation, updates)
+        if "entropy" in out:
+            warnings += self.entropy.update(out["entropy"], updates, frames, total_frames)
+        return out, warnings
+
+    def summary(self) -> dict:
+        """What summary.json keeps under ``"health"``.
+
+        Per health metric of this training segment its mean and its mean over the last 10 %,
+        the longest saturated streaks, the warnings, and whether the run is degenerate.
+        """
+        out: dict = {}
+        for key, values in sorted(self.history.items()):
+            tail = values[-max(1, len(values) // 10) :]
+            out[key] = {"mean": float(np.mean(values)), "final": float(np.mean(tail))}
+        out["longest_saturated_streak"] = dict(self.saturation.longest)
+        out["warnings"] = list(self.saturation.warnings) + list(self.entropy.warnings)
+        # degenerate: the policy collapsed, or a head stayed saturated (docs/training.md)
+        out["degenerate"] = bool(out["warnings"])
+        return out

@@ -18,12 +18,15 @@ import math
 import time
 import traceback
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
 
-from torchrl_dcrl.training.config import ConfigError, TrainConfig, _flag
+from torchrl_dcrl.training.config import ConfigError, TrainConfig, parse_value, settings
+from torchrl_dcrl.training.loop import train
+from torchrl_dcrl.training.plotting import read_scalar
+from torchrl_dcrl.training.summary import read_summary
 
 __all__ = ["SweepRun", "make_grid", "parse_overrides", "run_sweep"]
 
@@ -75,27 +78,6 @@ class SweepRun:
             raise ConfigError(f"{self.name}: {err}") from err
 
 
-def _coerce(name: str, text: str) -> Any:
-    kinds = {f.name: str(f.type) for f in fields(TrainConfig)}
-    if name not in kinds:
-        raise ConfigError(
-            f"unknown option {name!r} in an override (see recipes/ppo_dcrl.py --help)"
-        )
-    kind = kinds[name]
-    try:
-        if kind == "int":
-            return int(text)
-        if kind == "float":
-            return float(text)
-        if kind == "bool":
-            if text.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(text)
-            return text.lower() in ("true", "1")
-    except ValueError:
-        raise ConfigError(f"--{_flag(name)} expects a {kind}, got {text!r}") from None
-    return text
-
-
 def parse_overrides(items: Iterable[str]) -> dict[str, list[Any]]:
     """``["beta=0.2,0.5", "lr=3e-4"]`` -> ``{"beta": [0.2, 0.5], "lr": [0.0003]}``.
 
@@ -112,7 +94,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, list[Any]]:
             raise ConfigError(f"an override is name=value[,value...], got {item!r}")
         name, values = item.split("=", 1)
         name = name.strip().lstrip("-").replace("-", "_")
-        out[name] = [_coerce(name, v.strip()) for v in values.split(",") if v.strip()]
+        out[name] = [parse_value(name, v.strip()) for v in values.split(",") if v.strip()]
         if not out[name]:
             raise ConfigError(f"override {name!r} has no value")
     return out
@@ -146,8 +128,6 @@ def make_grid(
 
 def _checkpoint_returns(log_dir: Path, every_frames: int) -> list[list[float]]:
     """Mean training return between consecutive checkpoints: ``[[frames, return], ...]``."""
-    from torchrl_dcrl.training.plotting import read_scalar
-
     steps, values = read_scalar(log_dir / "metrics" / "scalars", "train/episode_return")
     out, window, edge = [], [], every_frames
     for step, value in zip(steps, values, strict=True):
@@ -165,15 +145,13 @@ def execute(config: dict[str, Any], threads: int) -> dict[str, Any]:
     """Run (or resume, if it has a checkpoint) one training run; what a sweep task runs."""
     import torch
 
-    from torchrl_dcrl.training.loop import train
-
     torch.set_num_threads(max(1, threads))
     config = TrainConfig(**config)
     if (Path(config.log_dir) / "checkpoint.pt").is_file():
         config.resume = config.log_dir  # a killed or failed attempt continues where it stopped
-        # every field counts as given: the sweep's budget and settings win over the
+        # every setting counts as given: the sweep's budget and settings win over the
         # checkpoint's, and a changed identity (seed, algo, ...) is an error, not a silent mix
-        config.explicit = {f.name for f in fields(TrainConfig)}
+        config.given = frozenset(f.name for f in settings())
     summary = train(config)
     return {k: v for k, v in summary.items() if k != "config"}
 
@@ -245,8 +223,6 @@ def run_sweep(
         ConfigError: a run's config is invalid (named), or ``address`` is given and Ray is
             missing.
     """
-    from torchrl_dcrl.training.loop import read_summary
-
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
     table_dir = Path(table_dir) if table_dir is not None else out

@@ -1,0 +1,130 @@
+"""The verdict across suites: is DCRL better than, level with or worse than each baseline?
+
+    python benchmarks/verdict.py --records benchmarks/records --doc docs/results.md
+
+For each suite of :data:`VERDICT` and each baseline in it, over the (game, seed) pairs both
+finished (the seeds both finished on every game): the mean difference DCRL minus the baseline
+in final training return with rliable's 95 % interval, games and runs resampled (better or
+worse where it excludes 0, else level), the same with runs resampled within games only, the
+probability of improvement ``P(DCRL > baseline)`` and the difference in learning speed. Writes
+the table between ``<!-- verdict -->`` markers of ``--doc`` and the figure of every suite's
+``P(DCRL > baseline)`` next to it (``results/overview.png``). Reads the committed records
+only; trains nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from records import load_cells, restore
+from report import compare, split_doc
+from suites import DEFAULT_VIEW, SUITES
+
+#: suite -> how the verdict table names it: the suites whose comparison a reader decides on
+VERDICT = {
+    "paper_27": "MiniGrid, paper's A2C protocol, 27 games",
+    "paper_a2c": "MiniGrid, paper's A2C protocol, 8 games",
+    "a2c": "MiniGrid, A2C, heading observed, 8 games",
+    "paper_ppo": "MiniGrid, PPO 5e5 frames, 4 games",
+    "miniworld": "MiniWorld, PPO, 4 tasks",
+    "popgym": "POPGym, PPO 1e6 frames, 6 envs",
+}
+TARGET = "dcrl"
+
+
+def rows(out: Path, records: Path | None, suites=VERDICT) -> list[dict]:
+    """One row per (suite, baseline): what :func:`report.compare` finds, with names."""
+    found = []
+    for suite in suites:
+        defaults, frames, games, methods = SUITES[suite]
+        names = [m for m in methods if not m.startswith(TARGET)]  # the baselines, not variants
+        if records:
+            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        for other in names:
+            result = compare(cells, games, TARGET, other, suite, frames)
+            if result["seeds"] >= 2:
+                found.append({"suite": suite, "baseline": other, **result})
+    return found
+
+
+def table(found: list[dict]) -> str:
+    """The verdict table, markdown."""
+    lines = [
+        "| suite | baseline | seeds x games | verdict | DCRL minus baseline, training return, "
+        "games and runs resampled | the same, runs resampled within games | P(DCRL > "
+        "baseline), runs within games | learning speed difference, games and runs |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in found:
+        within, across = row["differences"]["training return"]
+        speed = row["differences"]["learning speed"][1]
+        lines.append(
+            f"| {VERDICT.get(row['suite'], row['suite'])} (`{row['suite']}`) | {row['baseline']} "
+            f"| {row['seeds']} x {row['games']} | **{across.verdict}** | {across.text()} | "
+            f"{within.text()} | {row['improvement'].text()} | {speed.text()} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def figure(found: list[dict], path: Path) -> None:
+    """Every suite's ``P(DCRL > baseline)`` with its 95 % interval, one row per pair."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 0.32 * len(found) + 1.2), dpi=100)
+    labels = []
+    for i, row in enumerate(found):
+        p = row["improvement"]
+        verdict = row["differences"]["training return"][1].verdict
+        color = {"better": "tab:green", "worse": "tab:red"}.get(verdict, "tab:gray")
+        ax.plot([p.low, p.high], [i, i], color=color, linewidth=4, alpha=0.6)
+        ax.plot([p.value], [i], "o", color="black", markersize=4)
+        labels.append(f"{row['suite']}: vs {row['baseline']}")
+    ax.axvline(0.5, color="black", linewidth=0.8, linestyle="--")
+    ax.set_yticks(range(len(found)), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("P(DCRL > baseline): a run of DCRL beats a run of the baseline on the same game")
+    ax.set_title(
+        "95 % intervals, runs resampled within games; colour: the verdict on the return "
+        "difference\n(green better, grey level, red worse; games and runs resampled)",
+        fontsize=8,
+    )
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def update_doc(doc: Path, text: str, png: Path) -> None:
+    """Put ``text`` between the doc's ``<!-- suite:verdict -->`` markers."""
+    head, tail = split_doc(doc, "verdict")
+    doc.write_text(f"{head}\n{text.strip()}\n\n![P(DCRL > baseline) per suite]({png})\n{tail}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="runs/suites")
+    parser.add_argument("--records", default="", metavar="DIR")
+    parser.add_argument("--doc", default="", metavar="MD")
+    parser.add_argument("--suites", default="", help="comma-separated (default: every one)")
+    args = parser.parse_args()
+    suites = args.suites.split(",") if args.suites else list(VERDICT)
+    if args.doc:
+        split_doc(Path(args.doc), "verdict")
+    found = rows(Path(args.out), Path(args.records) if args.records else None, suites)
+    text = table(found)
+    print(text)
+    if args.doc:
+        doc = Path(args.doc)
+        (doc.parent / "results").mkdir(exist_ok=True)
+        figure(found, doc.parent / "results" / "overview.png")
+        update_doc(doc, text, Path("results") / "overview.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""A run's ``summary.json``: written once at the end, read back by the sweeps and the suites."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SUMMARY", "SUMMARY_NUMBERS", "json_ready", "read_summary", "write_summary"]
+
+#: the file's name in a run's log dir
+SUMMARY = "summary.json"
+#: summary.json's numbers that are NaN when unknown (no episode ended, no evaluation)
+SUMMARY_NUMBERS = (
+    "wall_s", "fps", "train_return", "train_length", "eval_return", "eval_return_std",
+    "eval_success_rate", "eval_length", "eval_s",
+)  # fmt: skip
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with every NaN or infinite float as None: summary.json stays valid JSON.
+
+    Examples:
+        >>> json_ready({"a": float("nan"), "b": [1.0, float("inf")]})
+        {'a': None, 'b': [1.0, None]}
+    """
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    return value
+
+
+def write_summary(log_dir: str | Path, summary: dict[str, Any]) -> Path:
+    """Write ``summary`` to ``<log_dir>/summary.json`` (unknown numbers as ``null``)."""
+    path = Path(log_dir) / SUMMARY
+    path.write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    return path
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """A run's summary.json (or its log dir's), with the numbers written as ``null`` as NaN.
+
+    Examples:
+        >>> import json, math, tempfile
+        >>> d = tempfile.mkdtemp()
+        >>> _ = (Path(d) / "summary.json").write_text(json.dumps({"train_return": None}))
+        >>> math.isnan(read_summary(d)["train_return"])
+        True
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / SUMMARY
+    summary = json.loads(path.read_text())
+    for key in SUMMARY_NUMBERS:
+        if key in summary and summary[key] is None:
+            summary[key] = math.nan
+    return summary
