@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from torchrl_dcrl.training import a2c_defaults, ppo_defaults
+from torchrl_dcrl.training.config import control_defaults
 from torchrl_dcrl.training.sweep import SweepRun
 
 A2C_GAMES = [
@@ -131,6 +132,21 @@ MINIWORLD_GAMES = [
     "MiniWorld-OneRoom-v0",
     "MiniWorld-FourRooms-v0",
 ]
+#: continuous control under partial observability (issue 33): the issue's three, then the
+#: other halves of the same bodies; ``--suite control_probe`` runs the memoryless and the
+#: recurrent baseline on each (one seed), and the suite takes three whose curves separate
+CONTROL_CANDIDATES = [
+    "Pendulum-P-v1",
+    "HalfCheetah-V-v5",
+    "Hopper-P-v5",
+    "Pendulum-V-v1",
+    "HalfCheetah-P-v5",
+    "Hopper-V-v5",
+]
+CONTROL_GAMES = ["Pendulum-P-v1", "HalfCheetah-V-v5", "Hopper-P-v5"]
+#: the memoryless baseline: the recurrent actor-critic with a Linear + Tanh in each LSTM's place
+MEMORYLESS = {"algo": "recurrent", "memory": "none"}
+CONTROL_FRAMES = 1_000_000
 #: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
 #: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
 MMER_WINDOW = 65_536
@@ -300,6 +316,19 @@ SUITES = {
         PPO_GAMES,
         {a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")},
     ),
+    # issue 33: which control tasks separate memory from none at this machine's budget
+    "control_probe": Suite(
+        control_defaults,
+        CONTROL_FRAMES,
+        CONTROL_CANDIDATES,
+        {"memoryless": MEMORYLESS, "recurrent": {"algo": "recurrent"}},
+    ),
+    "control": Suite(
+        control_defaults,
+        CONTROL_FRAMES,
+        CONTROL_GAMES,
+        {"memoryless": MEMORYLESS, **{a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")}},
+    ),
     # issue 31: each method under each conditioning, to choose each method's own
     "paper_tuning": Suite(
         a2c_defaults,
@@ -349,6 +378,7 @@ SHARED = {
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
     "popgym": {"recurrent": ("popgym_probe", "recurrent")},
+    "control": {m: ("control_probe", m) for m in ("memoryless", "recurrent")},
 }
 #: the method each suite's paired table compares the others with (default: ``dcrl``); the
 #: ablations compare every variant with the paper's DCRL, beta 1/2

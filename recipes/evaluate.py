@@ -15,9 +15,14 @@ from pathlib import Path
 import torch
 
 from torchrl_dcrl.envs import simulator_of
-from torchrl_dcrl.training import CheckpointError, env_kwargs, evaluate
+from torchrl_dcrl.training import CheckpointError, evaluate
 from torchrl_dcrl.training.cli import OneLineParser
-from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor, success_text
+from torchrl_dcrl.training.evaluation import (
+    deployment_env,
+    load_trained_actor,
+    run_env_kwargs,
+    success_text,
+)
 
 
 def _frame(env, config):
@@ -40,10 +45,10 @@ def action_text(freq: list[float], env_id: str) -> str:
 
 
 @torch.no_grad()
-def save_gif(actor, config, path: str, seed: int, max_steps: int = 500) -> int:
+def save_gif(actor, config, state, path: str, seed: int, max_steps: int = 500) -> int:
     from PIL import Image
 
-    env = deployment_env(actor, config.env, num_envs=1, seed=seed, **env_kwargs(config))
+    env = deployment_env(actor, config.env, num_envs=1, seed=seed, **run_env_kwargs(config, state))
     td = env.reset()
     frames = [_frame(env, config)]
     for _ in range(max_steps):
@@ -80,7 +85,7 @@ def main(argv=None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
         deterministic=args.deterministic,
-        **env_kwargs(config),
+        **run_env_kwargs(config, state),
     )
     print(
         f"{config.algo} on {config.env} after {state['frames']} frames, "
@@ -92,7 +97,7 @@ def main(argv=None) -> int:
         print("actions taken: " + action_text(results["eval_action_freq"], config.env))
     if args.gif:
         try:
-            n = save_gif(actor, config, args.gif, args.seed)
+            n = save_gif(actor, config, state, args.gif, args.seed)
         except ValueError as err:
             print(f"evaluate.py: error: {err}", file=sys.stderr)
             return 2

@@ -82,7 +82,7 @@ def test_export_refuses_what_it_cannot_deploy(tmp_path):
     set_keep_probability(actor, 0.5)
     with pytest.raises(ValueError, match="keep-probability is 0.5"):
         ActorStep(actor)
-    with pytest.raises(TypeError, match="encoder -> LSTM -> head"):
+    with pytest.raises(TypeError, match="encoder -> LSTM or memoryless features -> head"):
         ActorStep(torch.nn.Linear(2, 2))
     env, actor = env_and_actor()
     with pytest.raises(KeyError, match="'direction'"):

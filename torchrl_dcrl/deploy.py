@@ -2,9 +2,16 @@
 
 Deployment needs only ``pi(a | h)``: no critic and no state. :func:`export_actor` turns a
 trained actor (from :func:`~torchrl_dcrl.modules.make_actor`, or the Oracle Guiding actor once
-its keep-probability is 0) into one pure tensor function of a single step,
+its keep-probability is 0; recurrent or memoryless; discrete or continuous actions) into one
+pure tensor function of a single step,
 
-    ``(*observations, h, c, is_init) -> (logits, action, next_h, next_c)``
+    ``(*observations, h, c, is_init) -> (parameters, action, next_h, next_c)``
+
+where ``parameters`` are the logits (discrete) or the Gaussian's mean (continuous) and
+``action`` is the greedy action: the most likely one, or the mean through the squash to the
+action bounds (what ``ExplorationType.DETERMINISTIC`` plays). A run trained on normalized
+observations (continuous control, :mod:`~torchrl_dcrl.envs.control`) exports its
+normalization too, so the deployed actor reads the env's raw observations.
 
 with a dynamic batch size, exports it with ``torch.export`` and saves it as one ``.pt2`` file
 (the observation keys, the recurrent-state shape and the action format ride along as metadata).
@@ -24,7 +31,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.modules import LSTMModule, OneHotCategorical
+from torchrl.modules import LSTMModule, OneHotCategorical, TanhNormal
 
 from torchrl_dcrl.modules.oracle_guiding import OracleGuidance
 
@@ -33,20 +40,31 @@ __all__ = ["ActorStep", "DeployedActor", "export_actor", "load_actor"]
 _META = "torchrl_dcrl.json"
 
 
-def _parts(actor: nn.Module) -> tuple[TensorDictModule, LSTMModule, nn.Module]:
+def _parts(actor: nn.Module) -> tuple[TensorDictModule, nn.Module, nn.Module]:
     sequence = actor.module[0] if hasattr(actor, "module") else actor
     while isinstance(sequence, TensorDictSequential) and len(sequence.module) == 1:
         sequence = sequence.module[0]
     modules = list(sequence.module) if isinstance(sequence, TensorDictSequential) else []
     if len(modules) == 2 and isinstance(modules[0], TensorDictSequential):
         modules = [*modules[0].module, modules[1]]  # a ProbabilisticActor's inner sequence
-    if len(modules) != 3 or not isinstance(modules[1], LSTMModule):
+    if len(modules) != 3 or not isinstance(modules[1], (LSTMModule, TensorDictModule)):
         raise TypeError(
             "export_actor expects an actor of make_actor or make_oracle_guiding_actor "
-            "(encoder -> LSTM -> head); got modules "
+            "(encoder -> LSTM or memoryless features -> head); got modules "
             f"{[type(m).__name__ for m in modules] or type(actor).__name__}"
         )
     return modules[0], modules[1], modules[2]
+
+
+def _squash(actor: nn.Module) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """``(mid, half)`` of a continuous actor's action bounds, None for a discrete actor."""
+    for module in actor.modules():
+        kwargs = getattr(module, "distribution_kwargs", None)
+        if getattr(module, "distribution_class", None) is TanhNormal and kwargs:
+            low = torch.as_tensor(kwargs["low"], dtype=torch.float32)
+            high = torch.as_tensor(kwargs["high"], dtype=torch.float32)
+            return (high + low) / 2, (high - low) / 2
+    return None
 
 
 class ActorStep(nn.Module):
@@ -54,6 +72,9 @@ class ActorStep(nn.Module):
 
     Args:
         actor: the training actor; its submodules are shared, not copied.
+        normalization: ``{observation key: (loc, scale)}`` the training envs standardized
+            those observations with (``ObservationNorm``, ``standard_normal=True``): the step
+            then reads raw observations and standardizes them the same way.
 
     Examples:
         >>> import torch
@@ -68,12 +89,35 @@ class ActorStep(nn.Module):
         (torch.Size([2, 7]), torch.Size([2]), torch.Size([2, 1, 64]))
     """
 
-    def __init__(self, actor: nn.Module) -> None:
+    def __init__(
+        self,
+        actor: nn.Module,
+        normalization: Mapping[str, tuple[torch.Tensor, torch.Tensor]] | None = None,
+    ) -> None:
         super().__init__()
-        encoder, lstm, head = _parts(actor)
+        encoder, memory, head = _parts(actor)
         self.observation_keys = list(encoder.in_keys)
         self.encoder = encoder.module
-        self.lstm = lstm.lstm
+        normalization = dict(normalization or {})
+        unknown = [k for k in normalization if k not in self.observation_keys]
+        if unknown:
+            raise KeyError(f"normalization of {unknown[0]!r}, which the actor does not read")
+        self.normalized = [k in normalization for k in self.observation_keys]
+        for i, key in enumerate(self.observation_keys):
+            loc, scale = normalization.get(key, (torch.zeros(()), torch.ones(())))
+            self.register_buffer(f"loc_{i}", torch.as_tensor(loc, dtype=torch.float32))
+            self.register_buffer(f"scale_{i}", torch.as_tensor(scale, dtype=torch.float32))
+        if isinstance(memory, LSTMModule):
+            self.lstm, self.features = memory.lstm, None
+            self.hidden_shape = (self.lstm.num_layers, self.lstm.hidden_size)
+        else:  # memoryless: the state passes through untouched
+            self.lstm, self.features = None, memory.module
+            self.hidden_shape = (1, 1)
+        squash = _squash(actor)
+        self.continuous = squash is not None
+        mid, half = squash if squash is not None else (torch.zeros(()), torch.ones(()))
+        self.register_buffer("action_mid", mid)
+        self.register_buffer("action_half", half)
         if isinstance(head, OracleGuidance):
             if float(head.keep_probability) > 0:
                 raise ValueError(
@@ -83,28 +127,41 @@ class ActorStep(nn.Module):
             self.head, self.zeros = head.head, head.state_features  # the state term is zero
         else:
             self.head, self.zeros = head.module, 0
-        self.hidden_shape = (self.lstm.num_layers, self.lstm.hidden_size)
 
     def forward(self, *inputs: torch.Tensor):
-        """``(*observations, h, c, is_init) -> (logits, action, next_h, next_c)``.
+        """``(*observations, h, c, is_init) -> (parameters, action, next_h, next_c)``.
 
         ``h`` and ``c`` are ``[B, layers, hidden]`` (TorchRL's layout); they are reset to zero
-        where ``is_init`` (``[B]`` bool) is set. ``action`` is the greedy (mode) action index.
+        where ``is_init`` (``[B]`` bool) is set. ``action`` is the greedy action: the index of
+        the largest logit, or ``mid + half * tanh(mean)`` for continuous actions.
         """
         *observations, h, c, is_init = inputs
+        observations = [
+            (o - getattr(self, f"loc_{i}")) / getattr(self, f"scale_{i}") if normalized else o
+            for i, (o, normalized) in enumerate(zip(observations, self.normalized, strict=True))
+        ]
         x = self.encoder(*observations)
-        keep = (~is_init.reshape(-1, 1, 1)).to(h.dtype)
-        h, c = (h * keep).transpose(0, 1), (c * keep).transpose(0, 1)
-        y, (h, c) = self.lstm(x.unsqueeze(1), (h.contiguous(), c.contiguous()))
-        features = y[:, 0]
+        if self.lstm is None:
+            features = self.features(x)
+        else:
+            keep = (~is_init.reshape(-1, 1, 1)).to(h.dtype)
+            h, c = (h * keep).transpose(0, 1), (c * keep).transpose(0, 1)
+            y, (h, c) = self.lstm(x.unsqueeze(1), (h.contiguous(), c.contiguous()))
+            features, h, c = y[:, 0], h.transpose(0, 1), c.transpose(0, 1)
         if self.zeros:
             features = torch.cat([features, features.new_zeros(features.shape[0], self.zeros)], -1)
-        logits = self.head(features)
-        return logits, logits.argmax(-1), h.transpose(0, 1), c.transpose(0, 1)
+        out = self.head(features)
+        if self.continuous:
+            loc = out[0]  # (loc, scale): the mean, squashed to the bounds
+            return loc, self.action_mid + self.action_half * torch.tanh(loc), h, c
+        return out, out.argmax(-1), h, c
 
 
 def export_actor(
-    actor: nn.Module, path: str | Path, example: Mapping[str, torch.Tensor] | TensorDictBase
+    actor: nn.Module,
+    path: str | Path,
+    example: Mapping[str, torch.Tensor] | TensorDictBase,
+    normalization: Mapping[str, tuple[torch.Tensor, torch.Tensor]] | None = None,
 ) -> Path:
     """Export ``actor``'s greedy policy with ``torch.export`` to ``path`` (a ``.pt2`` file).
 
@@ -113,6 +170,8 @@ def export_actor(
         path: where to write.
         example: one batch of observations (e.g. ``env.reset()``): the shapes and dtypes to
             trace with; the batch size stays dynamic.
+        normalization: the observations' standardization of the training envs, if any
+            (:class:`ActorStep`); the exported actor then reads raw observations.
 
     Returns:
         ``path``.
@@ -121,7 +180,7 @@ def export_actor(
         TypeError: the actor is not one of this library's recurrent actors.
         KeyError: ``example`` lacks one of the actor's observation keys (named).
     """
-    step = ActorStep(actor).eval()
+    step = ActorStep(actor, normalization).eval()
     missing = [k for k in step.observation_keys if k not in example.keys()]
     if missing:
         raise KeyError(f"the example has no {missing[0]!r} entry (the actor reads {missing})")
@@ -150,6 +209,8 @@ def export_actor(
                                                                observations, strict=True)},
         "hidden_shape": list(step.hidden_shape),
         "one_hot_actions": one_hot,
+        "continuous_actions": step.continuous,
+        "normalized": [k for k, n in zip(step.observation_keys, step.normalized, strict=True) if n],
     }  # fmt: skip
     path = Path(path)
     torch.export.save(program, str(path), extra_files={_META: json.dumps(meta)})
@@ -169,7 +230,8 @@ class DeployedActor:
 
     Call :meth:`reset` (or pass ``is_init``) at episode starts. A TensorDict in, the same
     TensorDict out with ``action`` (one-hot if the actor was trained on one-hot actions) and
-    ``logits``; it reads only the observation entries (and ``is_init`` when present).
+    ``logits`` (``loc``, the Gaussian's mean, for continuous actions); it reads only the
+    observation entries (and ``is_init`` when present), raw as the env gives them.
 
     Examples:
         >>> import tempfile, torch
@@ -188,6 +250,7 @@ class DeployedActor:
         self.observation_keys: Sequence[str] = meta["observation_keys"]
         self.hidden_shape = tuple(meta["hidden_shape"])
         self.one_hot = bool(meta["one_hot_actions"])
+        self.continuous = bool(meta.get("continuous_actions", False))
         self.n_actions: int | None = None
         self.h: torch.Tensor | None = None
         self.c: torch.Tensor | None = None
@@ -198,7 +261,7 @@ class DeployedActor:
 
     @torch.no_grad()
     def act(self, is_init: torch.Tensor | None = None, **observations: torch.Tensor):
-        """The greedy action index ``[B]`` for one step of ``B`` envs."""
+        """The greedy action for one step of ``B`` envs: an index ``[B]``, or ``[B, dims]``."""
         missing = [k for k in self.observation_keys if k not in observations]
         if missing:
             raise KeyError(f"the deployed actor reads {list(self.observation_keys)}; "
@@ -226,7 +289,8 @@ class DeployedActor:
         if self.one_hot:
             action = torch.nn.functional.one_hot(action, self.n_actions).to(torch.long)
         tensordict.set("action", action.reshape(*tensordict.batch_size, *action.shape[1:]))
-        tensordict.set("logits", self.logits.reshape(*tensordict.batch_size, -1))
+        parameters = "loc" if self.continuous else "logits"
+        tensordict.set(parameters, self.logits.reshape(*tensordict.batch_size, -1))
         return tensordict
 
 

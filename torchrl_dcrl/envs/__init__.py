@@ -1,7 +1,7 @@
 """Environments that hand the learner a privileged ``state`` next to the ``observation``."""
 
 from torchrl_dcrl.envs.checks import EnvError, check_env
-from torchrl_dcrl.envs.factory import make_env, success_threshold
+from torchrl_dcrl.envs.factory import control_task, make_env, success_threshold
 from torchrl_dcrl.envs.transforms import (
     STATE_KEY,
     PrivilegedState,
@@ -17,6 +17,7 @@ __all__ = [
     "RemovePrivilegedState",
     "batched_privileged_env",
     "check_env",
+    "control_task",
     "make_env",
     "simulator_of",
     "success_threshold",

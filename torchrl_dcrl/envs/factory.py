@@ -8,13 +8,18 @@ from typing import Any
 
 from torchrl.envs import TransformedEnv
 
-__all__ = ["SUITES", "make_env", "success_threshold"]
+__all__ = ["CONTROL_PREFIXES", "SUITES", "control_task", "make_env", "success_threshold"]
 
 #: id prefix -> (module, builder): the suites ``make_env`` knows.
 SUITES = {
     "MiniGrid-": ("torchrl_dcrl.envs.minigrid", "make_minigrid_env"),
     "MiniWorld-": ("torchrl_dcrl.envs.miniworld", "make_miniworld_env"),
     "popgym-": ("torchrl_dcrl.envs.popgym", "make_popgym_env"),
+    # continuous control with half the observation hidden (-P positions, -V velocities)
+    **{
+        f"{task}-": ("torchrl_dcrl.envs.control", "make_control_env")
+        for task in ("HalfCheetah", "Hopper", "Walker2d", "Ant", "Pendulum")
+    },
 }
 
 
@@ -26,7 +31,8 @@ def make_env(env_id: str, **kwargs: Any) -> TransformedEnv:
     ``step_count``, batched over ``num_envs``.
 
     Args:
-        env_id: ``MiniGrid-*``, ``MiniWorld-*`` or ``popgym-*``.
+        env_id: ``MiniGrid-*``, ``MiniWorld-*``, ``popgym-*``, or a continuous-control POMDP
+            (``HalfCheetah-P-v5``, ``Pendulum-V-v1``, ...: :mod:`~torchrl_dcrl.envs.control`).
         **kwargs: passed to the suite's builder (``num_envs``, ``seed``, ``device``, and
             ``agent_view_size`` for MiniGrid, ``state`` for MiniWorld).
 
@@ -52,13 +58,22 @@ def make_env(env_id: str, **kwargs: Any) -> TransformedEnv:
     )
 
 
+#: the id prefixes of the continuous-control tasks: a score to maximize, no goal to reach
+CONTROL_PREFIXES = tuple(p for p, (m, _) in SUITES.items() if m.endswith(".control"))
+
+
+def control_task(env_id: str) -> bool:
+    """Whether ``env_id`` is a continuous-control task (:mod:`~torchrl_dcrl.envs.control`)."""
+    return env_id.startswith(CONTROL_PREFIXES)
+
+
 def success_threshold(env_id: str) -> float | None:
     """The return above which an episode of ``env_id`` counts as a success; None if none does.
 
     MiniGrid and MiniWorld pay a positive reward exactly when the goal is reached, so a
     success is a positive return; an env of your own is read the same way. POPGym's envs have
     no goal: their return is a score normalized to [-1, 1] (Morad et al., 2023), so they have
-    no success rate.
+    no success rate; nor have the continuous-control tasks, whose return is a score too.
 
     Examples:
         >>> success_threshold("MiniGrid-DoorKey-5x5-v0")
@@ -66,7 +81,7 @@ def success_threshold(env_id: str) -> float | None:
         >>> print(success_threshold("popgym-AutoencodeEasy-v0"))
         None
     """
-    return None if env_id.startswith("popgym-") else 0.0
+    return None if env_id.startswith(("popgym-", *CONTROL_PREFIXES)) else 0.0
 
 
 def _registered_ids() -> list[str]:

@@ -14,12 +14,17 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import (
+    AddStateIndependentNormalScale,
+    TensorDictModule,
+    TensorDictModuleBase,
+    TensorDictSequential,
+)
 from torch import nn
 from torchrl.data import Categorical as CategoricalSpec
 from torchrl.data import Composite, OneHot, TensorSpec
 from torchrl.envs import EnvBase
-from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor
+from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor, TanhNormal
 from torchrl.modules.utils import get_primers_from_module
 
 from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
@@ -113,19 +118,38 @@ class _LSTMOnItsKeys(LSTMModule):
         return tensordict.update(out.select(*self.out_keys))
 
 
+#: What a network remembers of the history: an LSTM, or nothing (the memoryless baseline).
+MEMORIES = ("lstm", "none")
+
+
 def history_modules(
-    name: str, specs: dict, embedding: int, hidden: int, encoder: Mapping[str, Any] | None = None
+    name: str,
+    specs: dict,
+    embedding: int,
+    hidden: int,
+    encoder: Mapping[str, Any] | None = None,
+    memory: str = "lstm",
 ) -> list[TensorDictModuleBase]:
     """A network's memory of the history: its own encoder of ``specs``, then its own LSTM.
 
     The encoder writes ``<name>_embedding``; the LSTM keeps its state under ``<name>_h`` and
-    ``<name>_c`` and writes ``<name>_features``.
+    ``<name>_c`` and writes ``<name>_features``. With ``memory="none"`` a ``Linear -> Tanh``
+    of the same width (features in [-1, 1], as the LSTM's) replaces the LSTM: the network
+    then reads the current observation only, the memoryless baseline of the same size.
+
+    Raises:
+        ValueError: an unknown ``memory``.
     """
+    if memory not in MEMORIES:
+        raise ValueError(f"memory must be one of {MEMORIES}, got {memory!r}")
     embed = TensorDictModule(
         ObservationEncoder(specs, embedding, **(encoder or {})),
         in_keys=list(specs),
         out_keys=[f"{name}_embedding"],
     )
+    if memory == "none":
+        features = orthogonal_init(nn.Sequential(nn.Linear(embedding, hidden), nn.Tanh()))
+        return [embed, TensorDictModule(features, [f"{name}_embedding"], [f"{name}_features"])]
     lstm = _LSTMOnItsKeys(
         input_size=embedding,
         hidden_size=hidden,
@@ -145,21 +169,27 @@ def make_actor(
     hidden: int = 64,
     name: str = "actor",
     encoder: Mapping[str, Any] | None = None,
+    memory: str = "lstm",
 ) -> ProbabilisticActor:
-    """The actor ``pi(a | h)``: encoder -> LSTM -> policy head -> categorical distribution.
+    """The actor ``pi(a | h)``: encoder -> LSTM -> policy head -> action distribution.
+
+    The distribution follows the action spec (:func:`policy_head`): categorical for discrete
+    actions, a ``TanhNormal`` squashed to the bounds for continuous ones.
 
     Args:
         observation_spec: the env's observation spec (batched or not).
-        action_spec: a ``OneHot`` or ``Categorical`` spec.
+        action_spec: a ``OneHot`` or ``Categorical`` spec, or a bounded continuous one.
         observation_keys: the observation entries the actor reads.
         embedding: encoder output size.
         hidden: LSTM size.
         name: prefix of the actor's keys (``<name>_h``, ``<name>_features``).
         encoder: options of its :class:`~torchrl_dcrl.modules.ObservationEncoder`
             (``grid_coding``, ``embedding_norm``); the same for every network here.
+        memory: ``"lstm"``, or ``"none"`` for the memoryless baseline (:func:`history_modules`).
 
     Returns:
-        A ``ProbabilisticActor`` writing ``action``, ``action_log_prob`` and ``logits``.
+        A ``ProbabilisticActor`` writing ``action``, ``action_log_prob`` and the
+        distribution's parameters (``logits``; ``loc`` and ``scale``).
 
     Examples:
         >>> import torch
@@ -170,28 +200,74 @@ def make_actor(
         ['actor_c', 'actor_h', 'is_init', 'observation']
     """
     specs = input_specs(observation_spec, observation_keys)
+    module, keys = policy_head(action_spec, hidden)
+    head = TensorDictModule(module, [f"{name}_features"], keys)
+    return policy_actor(
+        [*history_modules(name, specs, embedding, hidden, encoder, memory), head], action_spec
+    )
+
+
+def is_continuous(action_spec: TensorSpec) -> bool:
+    """Whether ``action_spec`` holds continuous actions (a floating-point spec)."""
+    return action_spec.dtype.is_floating_point
+
+
+def policy_head(action_spec: TensorSpec, in_features: int) -> tuple[nn.Module, list[str]]:
+    """The head that maps an actor's features to its distribution's parameters, and their keys.
+
+    Discrete actions: DCRL's head (64 tanh units, the last layer at gain 0.01) writing
+    ``logits``. Continuous actions: the same head writing the mean ``loc`` of a Gaussian and a
+    state-independent ``scale`` (a learned log-standard deviation per action, starting at 1:
+    TensorDict's ``AddStateIndependentNormalScale``, as TorchRL's PPO MuJoCo example builds it).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded
+        >>> head, keys = policy_head(Bounded(-1.0, 1.0, (3,)), 16)
+        >>> loc, scale = head(torch.zeros(2, 16))
+        >>> keys, loc.shape, scale[0].tolist()
+        (['loc', 'scale'], torch.Size([2, 3]), [1.0, 1.0, 1.0])
+    """
+    if is_continuous(action_spec):
+        actions = action_spec.shape[-1]
+        head = nn.Sequential(
+            value_head(in_features, 64, actions, gain=0.01),
+            AddStateIndependentNormalScale(actions, scale_lb=1e-4),
+        )
+        return head, ["loc", "scale"]
     n_actions = discrete_actions(action_spec)[0]
-    head = TensorDictModule(
-        value_head(hidden, 64, n_actions, gain=0.01), [f"{name}_features"], ["logits"]
-    )
-    return categorical_actor(
-        [*history_modules(name, specs, embedding, hidden, encoder), head], action_spec
-    )
+    return value_head(in_features, 64, n_actions, gain=0.01), ["logits"]
 
 
-def categorical_actor(modules: Sequence[TensorDictModuleBase], action_spec: TensorSpec):
-    """``modules`` that write ``logits``, as a ``ProbabilisticActor`` over ``action_spec``."""
+def policy_actor(modules: Sequence[TensorDictModuleBase], action_spec: TensorSpec):
+    """``modules`` that write a head's parameters, as a ``ProbabilisticActor`` over the spec.
+
+    Discrete: a categorical over ``logits``. Continuous: TorchRL's ``TanhNormal`` over ``loc``
+    and ``scale``, squashed to the spec's bounds; its entropy has no closed form, so the loss
+    estimates it by sampling. Deterministic acting (``ExplorationType.DETERMINISTIC``, the
+    deployed actor) takes the Gaussian's mean through the squash.
+    """
+    spec = _unbatched(action_spec)
+    if is_continuous(action_spec):
+        return ProbabilisticActor(
+            TensorDictSequential(*modules),
+            in_keys=["loc", "scale"],
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": spec.space.low, "high": spec.space.high, "tanh_loc": False},
+            spec=spec,
+            return_log_prob=True,
+        )
     return ProbabilisticActor(
         TensorDictSequential(*modules),
         in_keys=["logits"],
         distribution_class=discrete_actions(action_spec)[1],
-        spec=_unbatched(action_spec),
+        spec=spec,
         return_log_prob=True,
     )
 
 
 def _unbatched(spec: TensorSpec) -> TensorSpec:
-    event = 1 if isinstance(spec, OneHot) else 0
+    event = 1 if isinstance(spec, OneHot) or is_continuous(spec) else 0
     batch = spec.ndim - event
     return spec[(0,) * batch] if batch else spec
 
@@ -209,8 +285,7 @@ def discrete_actions(action_spec: TensorSpec):
 
         return action_spec.n, Categorical
     raise TypeError(
-        f"the actor handles discrete actions (OneHot or Categorical specs), got "
-        f"{type(action_spec).__name__}"
+        f"discrete actions need a OneHot or Categorical spec, got {type(action_spec).__name__}"
     )
 
 
@@ -223,8 +298,11 @@ def make_history_critic(
     hidden: int = 64,
     name: str = "standard",
     encoder: Mapping[str, Any] | None = None,
+    memory: str = "lstm",
 ) -> TensorDictSequential:
     """The standard critic ``V(h)``: its own encoder -> LSTM -> value head.
+
+    With ``memory="none"`` it is ``V(o)`` of the memoryless baseline (:func:`history_modules`).
 
     Examples:
         >>> import torch
@@ -235,7 +313,8 @@ def make_history_critic(
     """
     specs = input_specs(observation_spec, observation_keys)
     head = TensorDictModule(value_head(hidden), [f"{name}_features"], [value_key])
-    return TensorDictSequential(*history_modules(name, specs, embedding, hidden, encoder), head)
+    history = history_modules(name, specs, embedding, hidden, encoder, memory)
+    return TensorDictSequential(*history, head)
 
 
 def make_oracle_critic(
@@ -247,6 +326,7 @@ def make_oracle_critic(
     hidden: int = 64,
     name: str = "oracle",
     encoder: Mapping[str, Any] | None = None,
+    memory: str = "lstm",
 ) -> TensorDictSequential:
     """The oracle critic ``V(h, s)``: history features and state features, then a value head.
 
@@ -272,9 +352,8 @@ def make_oracle_critic(
         [f"{name}_features", f"{name}_state_embedding"],
         [value_key],
     )
-    return TensorDictSequential(
-        *history_modules(name, specs, embedding, hidden, encoder), state, head
-    )
+    history = history_modules(name, specs, embedding, hidden, encoder, memory)
+    return TensorDictSequential(*history, state, head)
 
 
 def make_state_critic(

@@ -15,12 +15,11 @@ from torchrl.modules.tensordict_module.rnn import recurrent_mode
 
 from torchrl_dcrl.keys import STATE_KEY
 from torchrl_dcrl.modules.networks import (
-    categorical_actor,
-    discrete_actions,
     history_modules,
     input_specs,
+    policy_actor,
+    policy_head,
     state_encoder,
-    value_head,
 )
 
 __all__ = ["LinearDecay", "OracleGuidance", "make_oracle_guiding_actor", "set_keep_probability"]
@@ -46,9 +45,10 @@ class LinearDecay:
 
 
 class OracleGuidance(TensorDictModuleBase):
-    """Policy logits from the history features and the state features through a random mask.
+    """The policy's parameters from the history features and the state features through a mask.
 
-    ``logits = head(cat(f_h, m * g(s)))`` with ``m ~ Bernoulli(keep_probability)`` per feature.
+    ``logits = head(cat(f_h, m * g(s)))`` with ``m ~ Bernoulli(keep_probability)`` per feature
+    (a Gaussian's ``loc`` and ``scale`` instead of ``logits`` for continuous actions).
     While acting (not in recurrent mode) a fresh mask is drawn at each step and recorded under
     ``mask_key``; in training (recurrent mode, as in every TorchRL loss) the recorded mask is
     reused, so PPO's ratio compares the same policy. Where the mask is all zeros (always, once
@@ -58,10 +58,11 @@ class OracleGuidance(TensorDictModuleBase):
     Args:
         features_key: the history features (the actor's LSTM output).
         state_encoder: embeds the state.
-        head: maps ``cat(history features, masked state features)`` to logits.
+        head: maps ``cat(history features, masked state features)`` to the parameters.
         state_features: size of the state embedding.
         state_key: the privileged state. Defaults to ``"state"``.
         mask_key: where the mask is recorded. Defaults to ``"oracle_mask"``.
+        out_keys: where the head's outputs go. Defaults to ``("logits",)``.
     """
 
     def __init__(
@@ -73,10 +74,12 @@ class OracleGuidance(TensorDictModuleBase):
         *,
         state_key: str = STATE_KEY,
         mask_key: str = "oracle_mask",
+        out_keys: Sequence[str] = ("logits",),
     ) -> None:
         super().__init__()
         self.in_keys = [features_key, state_key, mask_key]
-        self.out_keys = ["logits", mask_key]
+        self.parameter_keys = list(out_keys)
+        self.out_keys = [*self.parameter_keys, mask_key]
         self.features_key, self.state_key, self.mask_key = features_key, state_key, mask_key
         self.state_encoder = state_encoder
         self.head = head
@@ -101,7 +104,10 @@ class OracleGuidance(TensorDictModuleBase):
             state_features = self.state_encoder(state) * mask
         else:
             state_features = mask  # all zeros: the state is not read
-        tensordict.set("logits", self.head(torch.cat([features, state_features], -1)))
+        out = self.head(torch.cat([features, state_features], -1))
+        for key, value in zip(self.parameter_keys, out if isinstance(out, tuple) else (out,),
+                              strict=True):  # fmt: skip
+            tensordict.set(key, value)
         tensordict.set(self.mask_key, mask)
         return tensordict
 
@@ -115,8 +121,13 @@ def make_oracle_guiding_actor(
     hidden: int = 64,
     name: str = "actor",
     encoder: Mapping[str, Any] | None = None,
+    memory: str = "lstm",
 ) -> ProbabilisticActor:
     """The Oracle Guiding actor: the recurrent actor plus masked state features.
+
+    Its head writes the distribution's parameters of the action spec, as the plain actor's
+    (:func:`~torchrl_dcrl.modules.networks.policy_head`): logits, or a Gaussian's ``loc`` and
+    ``scale`` for continuous actions.
 
     Set the keep-probability with :func:`set_keep_probability` (e.g. from :class:`LinearDecay`
     each update); it starts at 1.
@@ -130,16 +141,13 @@ def make_oracle_guiding_actor(
         >>> set_keep_probability(actor, 0.0)
     """
     specs = input_specs(observation_spec, observation_keys)
-    n_actions = discrete_actions(action_spec)[0]
-    guidance = OracleGuidance(
-        f"{name}_features",
-        state_encoder(observation_spec, embedding, encoder),
-        value_head(hidden + embedding, 64, n_actions, gain=0.01),
-        embedding,
-    )
-    return categorical_actor(
-        [*history_modules(name, specs, embedding, hidden, encoder), guidance], action_spec
-    )
+    # built in this order (state encoder, head, history) so that a seed draws the weights the
+    # same way as before continuous actions existed (tests/test_behaviour.py)
+    states = state_encoder(observation_spec, embedding, encoder)
+    head, keys = policy_head(action_spec, hidden + embedding)
+    guidance = OracleGuidance(f"{name}_features", states, head, embedding, out_keys=keys)
+    history = history_modules(name, specs, embedding, hidden, encoder, memory)
+    return policy_actor([*history, guidance], action_spec)
 
 
 def set_keep_probability(actor: nn.Module, probability: float) -> None:

@@ -68,6 +68,9 @@ class DualCriticLoss(LossModule):
         min_sequence_length: with recurrent networks, the shortest time dimension a batch may
             have; a ``[N]`` batch of single frames, or a shorter one, raises (the LSTMs would
             restart from their stored states at every frame). 1 allows one-step slices.
+        samples_mc_entropy: for a policy whose entropy has no closed form (``TanhNormal``,
+            continuous actions), the reparameterized samples of its Monte-Carlo estimate
+            ``-E[log pi(a | h)]``, as TorchRL's PPO losses estimate it.
 
     Examples:
         >>> import torch
@@ -157,6 +160,7 @@ class DualCriticLoss(LossModule):
         normalize_advantage: bool = False,
         reduction: str = "mean",
         min_sequence_length: int = 2,
+        samples_mc_entropy: int = 1,
     ) -> None:
         if actor_network is None or not hasattr(actor_network, "get_dist"):
             raise TypeError(
@@ -179,8 +183,11 @@ class DualCriticLoss(LossModule):
             raise ValueError(f"clip_epsilon must be > 0, got {clip_epsilon}")
         if min_sequence_length < 1:
             raise ValueError(f"min_sequence_length must be >= 1, got {min_sequence_length}")
+        if samples_mc_entropy < 1:
+            raise ValueError(f"samples_mc_entropy must be >= 1, got {samples_mc_entropy}")
         super().__init__()
         self.min_sequence_length = min_sequence_length
+        self.samples_mc_entropy = samples_mc_entropy
         self.actor_network = actor_network
         self.oracle_critic_network = oracle_critic_network
         self.standard_critic_network = standard_critic_network
@@ -304,6 +311,18 @@ class DualCriticLoss(LossModule):
         loss = self.critic_coeff * distance_loss(target, value, self.loss_critic_type)
         return loss, explained_variance(value.detach(), target)
 
+    def entropy(self, dist: torch.distributions.Distribution) -> torch.Tensor:
+        """The policy's entropy per step: closed form where ``dist`` has one, else estimated.
+
+        The estimate is ``-mean log pi(a)`` over ``samples_mc_entropy`` reparameterized
+        samples, so its gradient reaches the actor alone, as the closed form's does.
+        """
+        try:
+            return dist.entropy()
+        except NotImplementedError:
+            sample = dist.rsample((self.samples_mc_entropy,))
+            return -dist.log_prob(sample).mean(0)
+
     def _check_sequences(self, tensordict: TensorDictBase) -> None:
         """Recurrent networks need ``[B, T]`` sequences with every recurrent state recorded."""
         states = self._recurrent_states
@@ -397,7 +416,7 @@ class DualCriticLoss(LossModule):
         else:
             out["loss_objective"] = -(log_prob * advantage)
 
-        entropy = dist.entropy().unsqueeze(-1)
+        entropy = self.entropy(dist).unsqueeze(-1)
         out["loss_entropy"] = -self.entropy_coeff * entropy
         out["entropy"] = entropy.detach().mean()
         beta = tensordict.get(keys.dual_beta, None)

@@ -96,18 +96,18 @@ class Agent:
         return self.actor
 
 
-def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict):
+def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict, memory: str):
     value_key = f"{slot}_value"
     if kind is None:
         return None
     shared = {"embedding": hidden, "encoder": encoder}
     if kind == "h":
         return make_history_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, **shared
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory, **shared
         )
     if kind == "hs":
         return make_oracle_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, **shared
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory, **shared
         )
     return make_state_critic(spec, value_key=value_key, name=f"{slot}_state", **shared)
 
@@ -165,10 +165,14 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     spec, hidden = env.observation_spec, config.hidden_size
     make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
     encoder = encoder_options(config)
-    actor = make(spec, env.action_spec, keys, embedding=hidden, hidden=hidden, encoder=encoder)
+    memory = config.memory
+    actor = make(
+        spec, env.action_spec, keys, embedding=hidden, hidden=hidden, encoder=encoder,
+        memory=memory,
+    )  # fmt: skip
     oracle_kind, standard_kind = CRITIC_KINDS[config.algo]
-    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden, encoder)
-    standard = _critic(standard_kind, "standard", spec, keys, hidden, encoder)
+    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden, encoder, memory)
+    standard = _critic(standard_kind, "standard", spec, keys, hidden, encoder, memory)
     loss = DualCriticLoss(
         actor,
         oracle,
@@ -183,8 +187,8 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
         normalize_advantage=config.normalize_advantage,
     )
     loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
-    memory = RecordRecurrentStates(oracle, standard)
+    recorder = RecordRecurrentStates(oracle, standard)
     guide = None
     if config.algo == "oracle_guiding":
         guide = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
-    return Agent(actor, oracle, standard, collector_policy(actor), memory, loss, guide)
+    return Agent(actor, oracle, standard, collector_policy(actor), recorder, loss, guide)

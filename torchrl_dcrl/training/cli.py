@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,13 +32,15 @@ def main(
     argv: list[str] | None = None,
     prog: str | None = None,
     examples: str = "",
+    env_defaults: Callable[[str], dict[str, Any]] | None = None,
 ) -> int:
     """Command line of the recipes: parse, train, print the summary; return the exit status.
 
     A bad flag, env or checkpoint is one line on stderr and status 2; a run that stops early
     says why (status 1, or 128 + the signal); a finished run prints its returns and files.
+    ``env_defaults`` as :func:`parse_args` takes it.
     """
-    config = parse_args(argv, defaults, prog=prog, examples=examples)
+    config = parse_args(argv, defaults, prog=prog, examples=examples, env_defaults=env_defaults)
     try:
         run = setup(config)
     except (ConfigError, CheckpointError, ValueError, KeyError, ImportError) as err:
@@ -98,14 +101,22 @@ def parse_args(
     defaults: dict[str, Any] | None = None,
     prog: str | None = None,
     examples: str = "",
+    env_defaults: Callable[[str], dict[str, Any]] | None = None,
 ) -> TrainConfig:
     """Build a validated :class:`TrainConfig` from the command line.
 
     Every setting is a ``--flag`` (``--total-frames``, ``--no-progress``...), in the ``--help``
     section its field names (:data:`FLAG_GROUPS`); ``defaults`` overrides the dataclass defaults;
-    ``examples`` ends ``--help``. Bad values exit with status 2 and a one-line message.
+    ``env_defaults(env_id)`` (if given) overrides those for the ``--env`` given (a recipe's
+    settings for a family of envs: the PPO recipe's for continuous control); ``examples`` ends
+    ``--help``. Bad values exit with status 2 and a one-line message.
     """
     defaults = {**(defaults or {})}
+    if env_defaults is not None:
+        peek = argparse.ArgumentParser(add_help=False)
+        peek.add_argument("--env", default=defaults.get("env", ""))
+        env = peek.parse_known_args(sys.argv[1:] if argv is None else argv)[0].env
+        defaults.update(env_defaults(env))
     parser = OneLineParser(
         prog=prog,
         usage="%(prog)s [--flag value ...]  (every flag below; none is required)",

@@ -60,19 +60,26 @@ def _user_env(factory: EnvFactory, needs_state: bool, *, num_envs: int, seed: in
     )  # fmt: skip
 
 
-def env_factory(config: TrainConfig, env: EnvFactory | None = None) -> EnvFactory:
+def env_factory(
+    config: TrainConfig, env: EnvFactory | None = None, statistics: dict | None = None
+) -> EnvFactory:
     """How the loop builds its envs: from ``config.env`` by id, or from the user's factory.
 
     The loop builds envs for the collector (one per worker), for the final evaluation and
     again on resume, each with its own seed and size, so it takes a factory, called as
     ``env(num_envs=..., seed=...)``; every env it returns is checked with
-    :func:`~torchrl_dcrl.envs.check_env`.
+    :func:`~torchrl_dcrl.envs.check_env`. ``statistics``: a continuous-control run's
+    normalization (:func:`~torchrl_dcrl.envs.control.initial_statistics`), the same for every
+    env of the run.
 
     Raises:
         TypeError: ``env`` is an env instance, or not callable.
     """
     if env is None:
-        return partial(_suite_env, config.env, config.device, env_kwargs(config))
+        kwargs = env_kwargs(config)
+        if statistics is not None:
+            kwargs["statistics"] = statistics
+        return partial(_suite_env, config.env, config.device, kwargs)
     if isinstance(env, EnvBase) or not callable(env):
         raise TypeError(
             f"env must be a factory, got a {type(env).__name__}: the loop builds its envs "
@@ -83,10 +90,11 @@ def env_factory(config: TrainConfig, env: EnvFactory | None = None) -> EnvFactor
 
 
 def make_primed_env(factory: EnvFactory, num_envs: int, seed: int, policy=None) -> EnvBase:
-    """An env of ``factory``, with the primer of ``policy``'s recurrent states if given."""
+    """An env of ``factory``, with the primer of ``policy``'s recurrent states if it has any."""
     env = factory(num_envs=num_envs, seed=seed)
-    if policy is not None:
-        env.append_transform(recurrent_primers(policy))
+    primer = recurrent_primers(policy) if policy is not None else None
+    if primer is not None:  # a memoryless policy has no recurrent state
+        env.append_transform(primer)
     return env
 
 

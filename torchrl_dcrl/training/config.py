@@ -13,6 +13,7 @@ __all__ = [
     "ConfigError",
     "TrainConfig",
     "a2c_defaults",
+    "control_defaults",
     "choices",
     "env_kwargs",
     "ppo_defaults",
@@ -171,6 +172,14 @@ class TrainConfig:
         group=METHOD,
         identity=True,
         default="layer",
+    )
+    memory: Literal["lstm", "none"] = _help(
+        "what each network remembers of the history: lstm (the paper's networks), or none: the "
+        "memoryless baseline, each network reading the current observation only (a Linear + "
+        "Tanh of the LSTM's width in its place)",
+        group=METHOD,
+        identity=True,
+        default="lstm",
     )
     observation_keys: str = _help(
         "comma-separated observations the networks read (default: all the env gives; "
@@ -334,6 +343,38 @@ def a2c_defaults(**overrides: Any) -> dict[str, Any]:
             "epochs": 1,
             "lmbda": 1.0,
             "sequence_length": 8,
+        },
+        overrides,
+    )
+
+
+def control_defaults(**overrides: Any) -> dict[str, Any]:
+    """PPO for continuous control, after TorchRL's MuJoCo PPO, adapted to recurrent slices.
+
+    TorchRL's ``sota-implementations/ppo/config_mujoco.yaml``: 2,048 frames a batch, 10
+    epochs, Adam 3e-4, gamma 0.99, GAE lambda 0.95, clip 0.2, no entropy bonus, critic weight
+    0.25. Here the batch is 16 envs x 128 steps, cut into slices of 16 steps for the LSTMs, and
+    a minibatch holds 512 frames (32 slices) instead of 64: 40 optimizer steps an update
+    instead of 320, which is what this machine's learner affords (docs/training.md,
+    "Continuous control"). The advantage is standardized per minibatch (CleanRL's, SB3's).
+
+    Args:
+        **overrides: settings that replace or extend the defaults.
+
+    Examples:
+        >>> TrainConfig(**control_defaults(), env="Pendulum-P-v1").epochs
+        10
+    """
+    return _with(
+        {
+            **ppo_defaults(),
+            "lr": 3e-4,
+            "epochs": 10,
+            "minibatch_size": 512,
+            "sequence_length": 16,
+            "entropy_coeff": 0.0,
+            "critic_coeff": 0.25,
+            "normalize_advantage": True,
         },
         overrides,
     )

@@ -20,9 +20,21 @@ from torchrl_dcrl.envs import (
 from torchrl_dcrl.modules import recurrent_primers
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
-from torchrl_dcrl.training.config import TrainConfig
+from torchrl_dcrl.training.config import TrainConfig, env_kwargs
 
-__all__ = ["deployment_env", "evaluate", "load_trained_actor", "success_text"]
+__all__ = ["deployment_env", "evaluate", "load_trained_actor", "run_env_kwargs", "success_text"]
+
+
+def run_env_kwargs(config: TrainConfig, checkpoint: dict) -> dict:
+    """``make_env``'s arguments for the envs of a trained run.
+
+    ``env_kwargs(config)``, and a continuous-control run's normalization as its checkpoint
+    holds it (the statistics the run was trained with, never new ones).
+    """
+    kwargs = env_kwargs(config)
+    if checkpoint.get("env_statistics") is not None:
+        kwargs["statistics"] = checkpoint["env_statistics"]
+    return kwargs
 
 
 def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):

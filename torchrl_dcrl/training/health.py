@@ -311,7 +311,9 @@ class HealthMonitor:
     Args:
         gamma: the critics' discount.
         critics: the critics whose values the batches hold (``"oracle"``, ``"standard"``).
-        actions: the number of discrete actions (the entropy's maximum), if known.
+        actions: the number of discrete actions (the entropy's maximum); None for continuous
+            actions, whose entropy has no floor to fall to (a narrow Gaussian's is negative),
+            so no collapse is watched for.
 
     Examples:
         >>> import torch
@@ -332,7 +334,7 @@ class HealthMonitor:
         self.critics = tuple(critics)
         self.returns = MonteCarloReturns(gamma)
         self.saturation = SaturationAlarm()
-        self.entropy = EntropyAlarm(actions)
+        self.entropy = EntropyAlarm(actions) if actions else None
         #: each health metric's value at every update, in order
         self.history: dict[str, list[float]] = {}
 
@@ -366,7 +368,7 @@ class HealthMonitor:
             k.removeprefix("saturation_"): v for k, v in out.items() if k.startswith("saturation_")
         }
         warnings = self.saturation.update(saturation, updates)
-        if "entropy" in out:
+        if "entropy" in out and self.entropy is not None:
             warnings += self.entropy.update(out["entropy"], updates, frames, total_frames)
         return out, warnings
 
@@ -381,7 +383,8 @@ class HealthMonitor:
             tail = values[-max(1, len(values) // 10) :]
             out[key] = {"mean": float(np.mean(values)), "final": float(np.mean(tail))}
         out["longest_saturated_streak"] = dict(self.saturation.longest)
-        out["warnings"] = list(self.saturation.warnings) + list(self.entropy.warnings)
+        entropy = self.entropy.warnings if self.entropy is not None else []
+        out["warnings"] = list(self.saturation.warnings) + list(entropy)
         # degenerate: the policy collapsed, or a head stayed saturated (docs/training.md)
         out["degenerate"] = bool(out["warnings"])
         return out

@@ -27,7 +27,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_dcrl.envs import success_threshold
+from torchrl_dcrl.envs import control_task, success_threshold
+from torchrl_dcrl.envs.control import initial_statistics
 from torchrl_dcrl.training.agent import Agent, build_agent
 from torchrl_dcrl.training.checkpoint import (
     CHECKPOINT,
@@ -137,6 +138,8 @@ class Run:
     state: RunState
     health: HealthMonitor
     make_env: EnvFactory
+    #: a continuous-control env's normalization (kept in the checkpoint), or None
+    env_statistics: dict | None = None
     progress: Any = None
     buffer: TensorDictReplayBuffer | None = None
 
@@ -175,7 +178,11 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
         config, stored = resume_config(config)
     config.validate()
     check_log_dir(Path(config.log_dir))  # before any env or network is built
-    factory = env_factory(config, env)
+    statistics = stored.get("env_statistics")
+    if statistics is None and env is None and control_task(config.env):
+        # a continuous-control env's normalization, fixed for the run (envs/control.py)
+        statistics = initial_statistics(config.env, gamma=config.gamma, seed=config.seed).to_dict()
+    factory = env_factory(config, env, statistics)
     if config.threads:
         torch.set_num_threads(config.threads)
     seed_everything(config.seed)
@@ -196,7 +203,7 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     (log_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     health = HealthMonitor(config.gamma, agent.loss.critics, actions)
     return Run(config, agent, optimizer, log_dir, make_logger(config, log_dir), state, health,
-               factory)  # fmt: skip
+               factory, env_statistics=statistics)  # fmt: skip
 
 
 def collect(run: Run) -> Iterator[TensorDictBase]:
@@ -233,9 +240,11 @@ def learn(run: Run, batch: TensorDictBase) -> dict[str, float]:
 
 def checkpoint(run: Run) -> None:
     """Write the run's checkpoint (atomically): networks, optimizer, run state, RNG states."""
-    progress = run.state.to_checkpoint()
+    entries = run.state.to_checkpoint()
+    if run.env_statistics is not None:  # what the run's envs are normalized with
+        entries["env_statistics"] = run.env_statistics
     save_checkpoint(
-        run.log_dir, run_checkpoint(run.config, progress, run.agent.loss, run.optimizer)
+        run.log_dir, run_checkpoint(run.config, entries, run.agent.loss, run.optimizer)
     )
 
 
