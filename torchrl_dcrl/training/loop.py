@@ -243,9 +243,7 @@ def checkpoint(run: Run) -> None:
     entries = run.state.to_checkpoint()
     if run.env_statistics is not None:  # what the run's envs are normalized with
         entries["env_statistics"] = run.env_statistics
-    save_checkpoint(
-        run.log_dir, run_checkpoint(run.config, entries, run.agent.loss, run.optimizer)
-    )
+    save_checkpoint(run.log_dir, run_checkpoint(run.config, entries, run.agent.loss, run.optimizer))
 
 
 def train(config: TrainConfig, env: EnvFactory | None = None) -> dict[str, Any]:
