@@ -162,8 +162,10 @@ def score_matrix(cells: Cells, games, method: str, seeds, value) -> np.ndarray:
     return np.array([[value(by_seed[g][s]) for g in games] for s in seeds], dtype=float)
 
 
-def _estimate(estimate: Estimate | None) -> str:
-    return "-" if estimate is None or math.isnan(estimate.value) else estimate.text()
+def _estimate(estimate: Estimate | None, sign: bool = True) -> str:
+    if estimate is None or math.isnan(estimate.value):
+        return "-"
+    return estimate.text(3, sign)
 
 
 def metrics_of(suite: str, frames: int) -> dict[str, object]:
@@ -236,7 +238,8 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         rest = [_estimate(found["differences"][n][1]) for n in names[1:]]
         lines.append(
             f"| `{other}` | {found['seeds']} x {found['games']} | "
-            f"{_estimate(found['improvement'])} | {_estimate(within)} | {_estimate(across)} | "
+            f"{_estimate(found['improvement'], sign=False)} | {_estimate(within)} | "
+            f"{_estimate(across)} | "
             f"{verdict} | " + " | ".join(rest) + " |"
         )
     means = {

@@ -329,6 +329,29 @@ SUITES = {
         CONTROL_GAMES,
         {"memoryless": MEMORYLESS, **{a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")}},
     ),
+    # issue 31: the one-change runs of the recurrent baseline's image-only DoorKey-5x5, where it
+    # learned with no seed of paper_a2c's 5: each part of the input fix undone on its own
+    "recurrent_doorkey": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0"],
+        image_only(
+            {
+                "layernorm_relu": {"algo": "recurrent"},  # the default: Linear, LayerNorm, ReLU
+                "no_layernorm": {"algo": "recurrent", "embedding_norm": "none"},
+                "layernorm_no_relu": {"algo": "recurrent", "embedding_norm": "layer_linear"},
+                "raw_codes": {"algo": "recurrent", "grid_coding": "raw"},
+                "global_clip": {"algo": "recurrent", "grad_clip": "global"},
+            }
+        ),
+    ),
+    # ... and the default given three times the frames: slower, or unable?
+    "recurrent_doorkey_3e5": Suite(
+        a2c_defaults,
+        300_000,
+        ["MiniGrid-DoorKey-5x5-v0"],
+        image_only({"layernorm_relu": {"algo": "recurrent"}}),
+    ),
     # issue 31: each method under each conditioning, to choose each method's own
     "paper_tuning": Suite(
         a2c_defaults,

@@ -63,7 +63,7 @@ def table(found: list[dict]) -> str:
         lines.append(
             f"| {VERDICT.get(row['suite'], row['suite'])} (`{row['suite']}`) | {row['baseline']} "
             f"| {row['seeds']} x {row['games']} | **{across.verdict}** | {across.text()} | "
-            f"{within.text()} | {row['improvement'].text()} | {speed.text()} |"
+            f"{within.text()} | {row['improvement'].text(3, False)} | {speed.text()} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -296,7 +296,7 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
     mean = sum(diffs) / 4
     assert row[1] == "2 x 2"  # the seeds both finished on every game, by the games
     # P(dcrl > recurrent): DoorKey 4 wins of 4 pairs; LavaGap 0.30 loses to 0.305 and ties 0.30
-    assert row[2].startswith("+0.625 [")
+    assert row[2].startswith("0.625 [")
     for interval in (row[3], row[4]):  # runs within games; games and runs
         value, bounds = interval.split(" [")
         low, high = (float(x) for x in bounds.rstrip("]").split(", "))
