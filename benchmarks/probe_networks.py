@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -144,6 +145,7 @@ def main() -> None:
     run = setup(config)
     rows = []
     names = networks(run.agent)
+    start = time.perf_counter()
     for batch in collect(run):
         state = run.state
         returns, lengths = state.episodes_ended(batch)
@@ -159,7 +161,8 @@ def main() -> None:
             batch, metrics, updates=state.updates, frames=state.frames,
             total_frames=run.config.total_frames,
         )  # fmt: skip
-        log_update(run.logger, metrics, state.frames, 1.0, returns, lengths)
+        state.wall_s = time.perf_counter() - start  # the probes' time included
+        log_update(run.logger, metrics, state.frames, state.wall_s, returns, lengths)
     summary = finish(run)
     with open(Path(run.log_dir) / "probe.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))

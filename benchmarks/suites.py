@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from torchrl_dcrl.training import a2c_defaults, ppo_defaults
-from torchrl_dcrl.training.config import control_defaults
+from torchrl_dcrl.training.defaults import control_defaults
 from torchrl_dcrl.training.sweep import SweepRun
 
 A2C_GAMES = [

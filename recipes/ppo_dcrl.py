@@ -13,7 +13,7 @@ import sys
 
 from torchrl_dcrl.envs.factory import control_task
 from torchrl_dcrl.training import main, ppo_defaults
-from torchrl_dcrl.training.config import control_defaults
+from torchrl_dcrl.training.defaults import control_defaults
 
 DEFAULTS = {
     **ppo_defaults(),

@@ -30,7 +30,7 @@ from torchrl_dcrl.modules import (
 )
 from torchrl_dcrl.training import TrainConfig, train
 from torchrl_dcrl.training.checkpoint import load_checkpoint
-from torchrl_dcrl.training.config import control_defaults
+from torchrl_dcrl.training.defaults import control_defaults
 
 ROOT = Path(__file__).parents[1]
 MUJOCO = importlib.util.find_spec("mujoco") is not None

@@ -242,3 +242,18 @@ def test_keep_probability_schedule_and_bounds():
     del env_spec
     with pytest.raises(ValueError, match="OracleGuidance"):
         set_keep_probability(plain, 0.5)
+
+
+def test_a_categorical_action_spec_gets_a_categorical_actor_that_samples_indices():
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, Categorical, Composite
+    from torchrl.envs import ExplorationType, set_exploration_type
+
+    spec = Composite(observation=Bounded(0, 10, (3, 3, 3), dtype=torch.uint8))
+    actor = make_actor(spec, Categorical(5))
+    td = TensorDict(observation=torch.zeros(64, 3, 3, 3, dtype=torch.uint8),
+                    is_init=torch.ones(64, 1, dtype=torch.bool), batch_size=[64])  # fmt: skip
+    with set_exploration_type(ExplorationType.RANDOM):
+        action = actor(td)["action"]
+    assert action.shape == (64,) and action.dtype == torch.int64
+    assert 1 < len(action.unique()) and action.max() < 5  # near-uniform: several actions drawn

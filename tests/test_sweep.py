@@ -239,7 +239,7 @@ def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     torch.testing.assert_close(replay["logits"], batch["logits"], atol=1e-5, rtol=1e-5)
 
 
-def test_training_with_the_raymake_collector(ray_cluster, tmp_path):
+def test_training_with_the_ray_collector(ray_cluster, tmp_path):
     config = TrainConfig(
         env=ENV, **{**BASE, "algo": "dcrl", "log_dir": str(tmp_path)}, collector="ray"
     )

@@ -477,6 +477,6 @@ def test_identity_settings_are_those_that_shape_the_run():
     assert set(identity_fields()) == {
         "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
         "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
-        "hidden_size", "grid_coding", "embedding_norm", "observation_keys", "seed", "gamma",
-        "lmbda", "sequence_length",
+        "hidden_size", "grid_coding", "embedding_norm", "memory", "observation_keys", "seed",
+        "gamma", "lmbda", "sequence_length",
     }  # fmt: skip

@@ -204,3 +204,18 @@ def test_bad_critics_argument():
             oracle_value_network=mlp_critic("oracle_value", True),
             critics=["standard"],
         )
+
+
+@pytest.mark.parametrize("clip_beta", [True, False])
+def test_the_estimator_and_the_functional_estimate_are_the_same_numbers(clip_beta):
+    from torchrl_dcrl.objectives.functional import dual_generalized_advantage_estimate
+
+    data = precomputed_batch(seed=3)
+    nxt = data["next"]
+    out = dual_generalized_advantage_estimate(
+        0.9, 0.8, 0.3, data["oracle_value"], nxt["oracle_value"], data["standard_value"],
+        nxt["standard_value"], nxt["reward"], nxt["done"], nxt["terminated"], clip_beta=clip_beta,
+    )  # fmt: skip
+    DualGAE(gamma=0.9, lmbda=0.8, beta=0.3, clip_beta=clip_beta)(data)
+    assert torch.equal(data["advantage"], out.advantage)  # one mix, computed one way
+    assert torch.equal(data["dual_beta"], out.beta)

@@ -21,10 +21,16 @@ from tensordict.nn import (
     TensorDictSequential,
 )
 from torch import nn
+from torch.distributions import Categorical
 from torchrl.data import Categorical as CategoricalSpec
 from torchrl.data import Composite, OneHot, TensorSpec
 from torchrl.envs import EnvBase
-from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor, TanhNormal
+from torchrl.modules import (
+    LSTMModule,
+    OneHotCategorical,
+    ProbabilisticActor,
+    TanhNormal,
+)
 from torchrl.modules.utils import get_primers_from_module
 
 from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
@@ -281,8 +287,6 @@ def discrete_actions(action_spec: TensorSpec):
     if isinstance(action_spec, OneHot):
         return action_spec.shape[-1], OneHotCategorical
     if isinstance(action_spec, CategoricalSpec):
-        from torchrl.modules import Categorical
-
         return action_spec.n, Categorical
     raise TypeError(
         f"discrete actions need a OneHot or Categorical spec, got {type(action_spec).__name__}"

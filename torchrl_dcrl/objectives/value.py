@@ -263,8 +263,9 @@ class DualGAE(ValueEstimatorBase):
         which the loss logs.
         """
         if self.schedule is not None:
-            self.beta.fill_(self.schedule(int(self.frames), oracle_advantage, standard_advantage))
-            check_unit_interval("the beta schedule's value", self.beta)
+            beta = self.schedule(int(self.frames), oracle_advantage, standard_advantage)
+            check_unit_interval("the beta schedule's value", beta)
+            self.beta.fill_(beta)
         return self.beta
 
     @classmethod

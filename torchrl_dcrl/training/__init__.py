@@ -9,14 +9,8 @@ recorded critic states), ``learner`` (the update), ``health``, ``checkpoint``, `
 from torchrl_dcrl.training.agent import Agent, build_agent
 from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from torchrl_dcrl.training.cli import main, parse_args
-from torchrl_dcrl.training.config import (
-    ALGORITHMS,
-    ConfigError,
-    TrainConfig,
-    a2c_defaults,
-    env_kwargs,
-    ppo_defaults,
-)
+from torchrl_dcrl.training.config import ALGORITHMS, ConfigError, TrainConfig, env_kwargs
+from torchrl_dcrl.training.defaults import a2c_defaults, control_defaults, ppo_defaults
 from torchrl_dcrl.training.evaluation import evaluate, load_trained_actor
 from torchrl_dcrl.training.learner import update
 from torchrl_dcrl.training.loop import train
@@ -30,6 +24,7 @@ __all__ = [
     "TrainConfig",
     "a2c_defaults",
     "build_agent",
+    "control_defaults",
     "env_kwargs",
     "evaluate",
     "load_trained_actor",

@@ -84,6 +84,11 @@ class Agent:
         if isinstance(estimator, DualGAE) and estimator.schedule is not None:
             estimator.set_frames(frames)
         if self.guide_schedule is None:
+            if self.guided:
+                raise ValueError(
+                    "an Oracle Guiding actor needs its keep-probability schedule: "
+                    "Agent(..., guide_schedule=LinearDecay(frames)), as build_agent gives it"
+                )
             return {}
         keep = self.guide_schedule(frames)
         set_keep_probability(self.actor, keep)

@@ -22,6 +22,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from torch import nn
+from torchrl.modules import set_recurrent_mode
 
 from torchrl_dcrl.training.config import ConfigError
 
@@ -154,11 +155,14 @@ class PolicyOutputs:
         self._last: TensorDictBase | None = None
         self._handle = None
         modules = getattr(actor, "module", None)
+        if not isinstance(modules, nn.ModuleList) or len(modules) < 2:
+            modules = None
         self._inputs = list(getattr(modules[-1], "in_keys", [])) if modules else []
-        self._source = modules[0] if modules and len(modules) > 1 else None
+        self._source = modules[0] if modules else None
 
     def _record(self, module, args, output) -> None:
-        if isinstance(output, TensorDictBase):
+        # acting runs without gradients; a loss's forward (with them) is not what collected
+        if isinstance(output, TensorDictBase) and not torch.is_grad_enabled():
             self._last = output
 
     def __enter__(self) -> PolicyOutputs:
@@ -171,15 +175,28 @@ class PolicyOutputs:
             self._handle.remove()
             self._handle = None
 
-    def finite(self) -> bool:
-        """Whether the actor's parameters, and its last distribution parameters, are finite."""
+    def finite(self, batch: TensorDictBase | None = None) -> bool:
+        """Whether the actor's parameters and its distribution parameters are finite.
+
+        The parameters of the distribution are those of the last step acted in this process;
+        with ``batch`` (the last batch collected, ``[B, T]``) they are also recomputed on it
+        with the actor's current weights, which covers collectors that act in other
+        processes.
+        """
         if not all(bool(torch.isfinite(p).all()) for p in self.actor.parameters()):
             return False
-        last = self._last
-        if last is None:
-            return True
-        values = [last.get(k, None) for k in self._inputs]
-        return all(v is None or bool(torch.isfinite(v).all()) for v in values)
+        outputs = [self._last]
+        if batch is not None and self._source is not None:
+            with torch.no_grad(), set_recurrent_mode(True):
+                keys = [k for k in self._source.in_keys if k in batch.keys(True)]
+                outputs.append(self._source(batch.select(*keys).clone(False)))
+        for out in outputs:
+            if out is None:
+                continue
+            values = [out.get(k, None) for k in self._inputs]
+            if not all(v is None or bool(torch.isfinite(v).all()) for v in values):
+                return False
+        return True
 
     def largest_parameter(self) -> float:
         """The largest absolute parameter of the actor."""
@@ -208,6 +225,7 @@ def guarded(
             finite: the run diverged.
         CollectionError: collection raised for any other reason.
     """
+    last = None
     while True:
         try:
             batch = next(batches)
@@ -215,7 +233,7 @@ def guarded(
             return
         except Exception as err:
             frames, updates = where()
-            if not outputs.finite():  # the actor's outputs overflowed: diverged, not broken
+            if not outputs.finite(last):  # the actor's outputs overflowed: diverged, not broken
                 raise NonFiniteError(
                     f"after update {updates} ({frames} frames) the actor's action "
                     f"probabilities are not finite ({err}); its largest parameter is "
@@ -226,4 +244,5 @@ def guarded(
                 f"collecting from {env} failed after {frames} frames "
                 f"({updates} updates): {type(err).__name__}: {err}; {kept()}"
             ) from err
+        last = batch
         yield batch

@@ -69,7 +69,17 @@ from torchrl_dcrl.training.logs import (
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
 from torchrl_dcrl.training.summary import write_summary
 
-__all__ = ["Run", "RunState", "collect", "finish", "learn", "setup", "train"]
+__all__ = [
+    "Run",
+    "RunState",
+    "checkpoint",
+    "collect",
+    "finish",
+    "learn",
+    "run_to_end",
+    "setup",
+    "train",
+]
 
 
 @dataclass

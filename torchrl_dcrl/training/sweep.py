@@ -23,7 +23,11 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from torchrl_dcrl.training.config import ConfigError, TrainConfig, parse_value, settings
+from torchrl_dcrl.training.distributed import init_ray
+from torchrl_dcrl.training.faults import Interrupted
 from torchrl_dcrl.training.loop import train
 from torchrl_dcrl.training.plotting import read_scalar
 from torchrl_dcrl.training.summary import read_summary
@@ -143,8 +147,6 @@ def _checkpoint_returns(log_dir: Path, every_frames: int) -> list[list[float]]:
 
 def execute(config: dict[str, Any], threads: int) -> dict[str, Any]:
     """Run (or resume, if it has a checkpoint) one training run; what a sweep task runs."""
-    import torch
-
     torch.set_num_threads(max(1, threads))
     config = TrainConfig(**config)
     if (Path(config.log_dir) / "checkpoint.pt").is_file():
@@ -283,27 +285,37 @@ def _failed(run: SweepRun, configs, rows, attempts: int, error: str, bar) -> Non
 
 
 def _run_here(todo, configs, rows, bar, *, cpus_per_run: int, retries: int, write) -> None:
-    """Run ``todo`` one after another in this process: the sweep without Ray."""
-    for run in todo:
-        for attempt in range(1, retries + 2):
-            rows[run].update(status="running", attempts=attempt)
-            try:
-                summary = execute(dataclasses.asdict(configs[run]), cpus_per_run)
-            except Exception:  # report and go on: one broken run must not stop the sweep
-                _failed(run, configs, rows, attempt, traceback.format_exc(), bar)
+    """Run ``todo`` one after another in this process: the sweep without Ray.
+
+    A signal stops the sweep (the run in flight checkpoints, and a rerun resumes it), as it
+    stops the driver on Ray; any other failure is reported and the sweep goes on.
+    """
+    threads = torch.get_num_threads()
+    try:
+        for run in todo:
+            for attempt in range(1, retries + 2):
+                rows[run].update(status="running", attempts=attempt)
+                try:
+                    summary = execute(dataclasses.asdict(configs[run]), cpus_per_run)
+                except Interrupted:
+                    _failed(run, configs, rows, attempt, traceback.format_exc(), bar)
+                    write()
+                    raise
+                except Exception:  # report and go on: one broken run must not stop the sweep
+                    _failed(run, configs, rows, attempt, traceback.format_exc(), bar)
+                    write()
+                    continue
+                _finished(run, configs, rows, attempt, summary, bar)
                 write()
-                continue
-            _finished(run, configs, rows, attempt, summary, bar)
-            write()
-            break
+                break
+    finally:
+        torch.set_num_threads(threads)  # execute set the runs' own
 
 
 def _run_on_ray(
     todo, configs, rows, bar, *, cpus_per_run: int, retries: int, write, address: str
 ) -> None:
     """Run ``todo`` as Ray tasks, as many at once as the cluster has room for."""
-    from torchrl_dcrl.training.distributed import init_ray
-
     ray = init_ray(address)
     task = ray.remote(num_cpus=cpus_per_run, max_calls=1, max_retries=0)(execute)
     attempts = dict.fromkeys(todo, 0)
