@@ -24,6 +24,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import contextlib
+
 import numpy as np
 
 #: bootstrap resamples of every interval
@@ -46,6 +48,22 @@ def _rly():
 
 def _state() -> np.random.RandomState:
     return np.random.RandomState(SEED)
+
+
+@contextlib.contextmanager
+def _seeded():
+    """numpy's global generator seeded with :data:`SEED` for the block, then as it was.
+
+    rliable 1.2 draws its resampling indices from ``np.random.choice`` (the global generator),
+    whatever ``random_state`` it is given; seeding that makes each interval the same number
+    every time, and restoring it leaves the caller's stream alone.
+    """
+    saved = np.random.get_state()
+    np.random.seed(SEED)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
 
 
 @dataclass(frozen=True)
@@ -102,9 +120,10 @@ def aggregates(scores: dict[str, np.ndarray]) -> dict[str, dict[str, Estimate]]:
     def both(x: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
-    points, intervals = library.get_interval_estimates(
-        scores, both, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
-    )
+    with _seeded():
+        points, intervals = library.get_interval_estimates(
+            scores, both, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
+        )
     unit = "runs within games"
     return {
         name: {
@@ -147,13 +166,14 @@ def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
     """
     _check({"x": x, "y": y})
     library, _ = _rly()
-    points, intervals = library.get_interval_estimates(
-        {"pair": (np.asarray(x, dtype=float), np.asarray(y, dtype=float))},
-        probability_of_improvement,
-        reps=REPS,
-        confidence_interval_size=LEVEL,
-        random_state=_state(),
-    )
+    with _seeded():
+        points, intervals = library.get_interval_estimates(
+            {"pair": (np.asarray(x, dtype=float), np.asarray(y, dtype=float))},
+            probability_of_improvement,
+            reps=REPS,
+            confidence_interval_size=LEVEL,
+            random_state=_state(),
+        )
     low, high = (float(v) for v in np.ravel(intervals["pair"]))
     return Estimate(float(points["pair"]), low, high, "runs within games, per method")
 
@@ -177,14 +197,15 @@ def paired_difference(x: np.ndarray, y: np.ndarray) -> tuple[Estimate, Estimate]
     diff = {"diff": np.asarray(x, dtype=float) - np.asarray(y, dtype=float)}
     out = []
     for task_bootstrap, unit in ((False, "runs within games"), (True, "games and runs")):
-        points, intervals = library.get_interval_estimates(
-            diff,
-            lambda d: np.array([metrics.aggregate_mean(d)]),
-            task_bootstrap=task_bootstrap,
-            reps=REPS,
-            confidence_interval_size=LEVEL,
-            random_state=_state(),
-        )
+        with _seeded():
+            points, intervals = library.get_interval_estimates(
+                diff,
+                lambda d: np.array([metrics.aggregate_mean(d)]),
+                task_bootstrap=task_bootstrap,
+                reps=REPS,
+                confidence_interval_size=LEVEL,
+                random_state=_state(),
+            )
         low, high = (float(v) for v in intervals["diff"][:, 0])
         out.append(Estimate(float(points["diff"][0]), low, high, unit))
     return out[0], out[1]
@@ -212,6 +233,7 @@ def profiles(
     def share_above(x: np.ndarray) -> np.ndarray:
         return (x[..., None] > thresholds).mean(axis=(0, 1))
 
-    return library.get_interval_estimates(
-        scores, share_above, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
-    )
+    with _seeded():
+        return library.get_interval_estimates(
+            scores, share_above, reps=REPS, confidence_interval_size=LEVEL, random_state=_state()
+        )

@@ -117,3 +117,15 @@ def test_score_matrices_must_match_and_hold_two_runs_per_game(aggregate):
         aggregate.aggregates({"a": np.zeros((3, 2)), "b": np.zeros((3, 3))})
     with pytest.raises(ValueError, match="2 runs per game"):
         aggregate.improvement(np.zeros((1, 2)), np.zeros((1, 2)))
+
+
+def test_every_interval_is_the_same_number_each_time_and_leaves_numpys_stream_alone(aggregate):
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(size=(3, 6)), rng.normal(size=(3, 6))
+    np.random.seed(7)
+    expected_draw = np.random.rand()
+    np.random.seed(7)
+    first = (aggregate.paired_difference(x, y), aggregate.improvement(x, y))
+    assert np.random.rand() == expected_draw  # the caller's global stream is where it was
+    again = (aggregate.paired_difference(x, y), aggregate.improvement(x, y))
+    assert first == again  # a report rebuilds to the byte
