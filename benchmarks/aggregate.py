@@ -22,9 +22,8 @@ Every bootstrap draws from a fixed seed, so a report rebuilds to the byte.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import contextlib
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -224,10 +224,10 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         "",
         f"| baseline | seeds x games | P(`{target}` > baseline), training return, runs within "
         "games | training return difference, runs within games | training return difference, "
-        "games and runs | verdict | "
-        + " | ".join(f"{n} difference, games and runs" for n in names[1:])
-        + " |",
-        "|---" * (6 + len(names) - 1) + "|",
+        "games and runs | verdict | eval return difference, games and runs | learning speed "
+        "difference, runs within games | learning speed difference, games and runs |"
+        + "".join(f" {n} difference, games and runs |" for n in names[3:]),
+        "|---" * (9 + len(names[3:])) + "|",
     ]
     for other in others:
         found = compare(cells, games, target, other, suite, frames)
@@ -235,12 +235,14 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
             continue
         within, across = found["differences"]["training return"]
         verdict = across.verdict if across is not None else "-"
-        rest = [_estimate(found["differences"][n][1]) for n in names[1:]]
+        speed = found["differences"]["learning speed"]
+        rest = [_estimate(found["differences"][n][1]) for n in names[3:]]
         lines.append(
             f"| `{other}` | {found['seeds']} x {found['games']} | "
             f"{_estimate(found['improvement'], sign=False)} | {_estimate(within)} | "
-            f"{_estimate(across)} | "
-            f"{verdict} | " + " | ".join(rest) + " |"
+            f"{_estimate(across)} | {verdict} | "
+            f"{_estimate(found['differences']['eval return'][1])} | "
+            f"{_estimate(speed[0])} | {_estimate(speed[1])} |" + "".join(f" {r} |" for r in rest)
         )
     means = {
         (g, m): statistics.fmean(r.summary["train_return"] for r in cells[g, m])

@@ -302,7 +302,8 @@ def test_versus_pairs_by_game_and_seed_and_counts_the_games_won(tmp_path):
         low, high = (float(x) for x in bounds.rstrip("]").split(", "))
         assert float(value) == pytest.approx(mean, abs=5e-4) and low <= mean <= high
     assert row[5] == "level"  # 2 games: the games-and-runs interval holds 0
-    assert row[7].startswith(f"{mean / 2:+.3f} [")  # the learning speeds' difference
+    assert row[7].startswith(f"{mean / 2:+.3f} [")  # the learning speeds' difference (runs)
+    assert row[8].startswith(f"{mean / 2:+.3f} [")  # ... games and runs resampled
     # DoorKey: 0.80 against 0.55, a win; LavaGap: 0.300 against 0.3025, a tie
     assert "highest mean training return in 1 of the 2 games" in text
     assert "ties with the best (within 0.01) in 1, and is below the best in 0" in text
@@ -484,7 +485,7 @@ def test_ppo_reports_read_the_runs_at_1e5_frames_too(tmp_path):
     )
     row = next(line for line in out.splitlines() if line.startswith("| `recurrent` |"))
     assert row.split(" | ")[4].startswith("+0.000")  # the same final return
-    assert row.split(" | ")[8].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
+    assert row.split(" | ")[9].startswith("+0.400 [")  # ... but 0.4 higher at 1e5 frames
 
 
 def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
