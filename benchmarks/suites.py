@@ -132,17 +132,11 @@ MINIWORLD_GAMES = [
     "MiniWorld-OneRoom-v0",
     "MiniWorld-FourRooms-v0",
 ]
-#: continuous control under partial observability (issue 33): the issue's three, then the
-#: other halves of the same bodies; ``--suite control_probe`` runs the memoryless and the
-#: recurrent baseline on each (one seed), and the suite takes three whose curves separate
-CONTROL_CANDIDATES = [
-    "Pendulum-P-v1",
-    "HalfCheetah-V-v5",
-    "Hopper-P-v5",
-    "Pendulum-V-v1",
-    "HalfCheetah-P-v5",
-    "Hopper-V-v5",
-]
+#: continuous control under partial observability (issue 33): ``--suite control_probe`` runs
+#: the memoryless and the recurrent baseline on the issue's three tasks (one seed, 3e5 frames:
+#: a first look at this machine's speed and at whether memory matters) before the suite
+CONTROL_CANDIDATES = ["Pendulum-P-v1", "HalfCheetah-V-v5", "Hopper-P-v5"]
+CONTROL_PROBE_FRAMES = 300_000
 CONTROL_GAMES = ["Pendulum-P-v1", "HalfCheetah-V-v5", "Hopper-P-v5"]
 #: the memoryless baseline: the recurrent actor-critic with a Linear + Tanh in each LSTM's place
 MEMORYLESS = {"algo": "recurrent", "memory": "none"}
@@ -319,7 +313,7 @@ SUITES = {
     # issue 33: which control tasks separate memory from none at this machine's budget
     "control_probe": Suite(
         control_defaults,
-        CONTROL_FRAMES,
+        CONTROL_PROBE_FRAMES,
         CONTROL_CANDIDATES,
         {"memoryless": MEMORYLESS, "recurrent": {"algo": "recurrent"}},
     ),
@@ -401,7 +395,6 @@ SHARED = {
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
     "popgym": {"recurrent": ("popgym_probe", "recurrent")},
-    "control": {m: ("control_probe", m) for m in ("memoryless", "recurrent")},
 }
 #: the method each suite's paired table compares the others with (default: ``dcrl``); the
 #: ablations compare every variant with the paper's DCRL, beta 1/2
