@@ -519,3 +519,29 @@ def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
     assert recurrent == "| DoorKey-5x5-v0 | recurrent | 1 | - | - | 0 |"  # aac never ran
     late = script["cell"]([tmp_path / game / "recurrent" / "seed0" / "summary.json"], 0, 2000)
     assert late["return"] == pytest.approx(1.0) and late["entropy"] == pytest.approx(5.0)
+
+
+def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tmp_path):
+    verdict = benchmark("verdict")
+    suites = benchmark("suites")
+    games = suites.SUITES["paper_ppo"].games
+    # DCRL 0.3 above the recurrent baseline on every game and seed, level with UAAC
+    level = {"recurrent": 0.5, "uaac": 0.8, "dcrl": 0.8}
+    for game in games:
+        for method, value in level.items():
+            for seed in (0, 1):
+                cell = tmp_path / "paper_ppo" / game / method
+                _write_summary(cell, seed, value + 0.01 * seed, value + 0.01 * seed)
+                curve = cell / f"seed{seed}" / "metrics" / "scalars" / "train"
+                curve.mkdir(parents=True)
+                rows = (f"{step},{value}" for step in range(2048, 500_001, 2048))
+                (curve / "episode_return.csv").write_text("\n".join(rows) + "\n")
+    found = verdict.rows(tmp_path, None, ["paper_ppo"])
+    assert [r["baseline"] for r in found] == ["recurrent", "uaac"]
+    text = verdict.table(found)
+    recurrent, uaac = (line for line in text.splitlines() if "`paper_ppo`" in line)
+    assert "| recurrent | 2 x 4 | **better** | +0.300 [+0.300, +0.300] |" in recurrent
+    assert "| uaac | 2 x 4 | **level** | +0.000 [+0.000, +0.000] |" in uaac
+    assert "| 1.000 [1.000, 1.000] |" in recurrent  # every DCRL run beats every recurrent one
+    verdict.figure(found, tmp_path / "overview.png")
+    assert (tmp_path / "overview.png").read_bytes()[:4] == b"\x89PNG"
