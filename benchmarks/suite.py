@@ -14,7 +14,7 @@ made of them in ``report.py``; this file is the command line. Seeds come
 first in the order, so a partial suite covers every game. Each run writes its own log dir
 ``<out>/<suite>/<game>/<method>/seed<k>``; a run whose ``summary.json`` exists is skipped and an
 interrupted one resumes from its checkpoint, so a killed suite loses little. With
-``--records DIR`` (docs/results.md's commands use ``benchmarks/records``) each finished run's
+``--records DIR`` (the results pages' commands use ``benchmarks/records``) each finished run's
 summary and training curves are also kept in DIR, a slim mirror of ``--out`` small enough to
 commit, and restored from it into ``--out`` first: a suite survives losing its run directories,
 and its tables can be re-made on a fresh clone with ``--report-only``. The

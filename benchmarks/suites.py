@@ -92,7 +92,7 @@ def popgym_defaults(**overrides: object) -> dict[str, object]:
     POPGym scales every episode's return into [-1, 1], so a step pays about 1/length: against
     advantages that small, the entropy bonus of 0.01 (set for MiniGrid's terminal reward of ~1)
     keeps the policy near uniform. Standardized advantages give the bonus the same weight
-    whatever the reward's scale. Measured (docs/results.md, POPGym; recurrent, seed 0, one
+    whatever the reward's scale. Measured (docs/results/popgym.md; recurrent, seed 0, one
     change each): CountRecall's MMER is -0.84 over 5e5 frames at the defaults, -0.84 with
     128-step BPTT slices, -0.47 without the bonus and -0.45 standardized; over 1e6 frames
     without the bonus RepeatPrevious solves the task (MMER 1.00) and then collapses to a
@@ -220,7 +220,7 @@ SUITES = {
     # two games of paper_a2c that the state-reading methods learn at 1e5 frames without all
     # saturating: DoorKey-5x5 (returns 0.1-0.93 across methods and seeds) and LavaGapS5 (every
     # method ends near 0.91 but learning speeds differ by up to 0.12); the other six are
-    # either solved by all early (Empty-Random-6x6) or by none (docs/results.md, paper_a2c)
+    # either solved by all early (Empty-Random-6x6) or by none (docs/results/paper_a2c.md)
     "paper_ablation": Suite(
         a2c_defaults,
         100_000,
@@ -364,7 +364,7 @@ SUITES = {
         {a: {"algo": a} for a in ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")},
     ),
     # two games of the A2C suite that some method learns at 1e5 frames (an ablation on a game
-    # nobody learns, such as Unlock, measures nothing); see docs/results.md
+    # nobody learns, such as Unlock, measures nothing); see docs/results_prefix.md
     "ablation": Suite(
         a2c_defaults,
         100_000,

@@ -408,7 +408,7 @@ def test_evaluation_counts_the_actions_the_policy_takes():
 def test_dcrl_at_beta_0_is_uaac_on_dcrls_random_stream(tmp_path, monkeypatch):
     """With beta 0 the history critic reaches nothing the actor or the oracle critic learn from:
     DCRL's run is UAAC's, bit for bit, once UAAC draws the history critic's initial weights too.
-    (docs/results.md, POPGym: the beta-0 runs are UAAC on other random streams.)"""
+    (docs/results/popgym.md: the beta-0 runs are UAAC on other random streams.)"""
     import torchrl_dcrl.training.agent as agent_module
 
     def run(name: str, algo: str) -> dict[str, list[float]]:
