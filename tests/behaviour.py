@@ -5,8 +5,8 @@
 update (times and frames/s aside) and the summary's returns, with the CPU they were computed
 on. ``tests/test_behaviour.py`` runs the same cases and compares. Floating point differs
 between CPUs (another vector unit sums in another order, and a few hundred updates later two
-runs of one seed part: docs/results/fair_baselines.md), so the comparison is exact on the CPU the file was
-written on and to 1e-5 elsewhere.
+runs of one seed part: docs/results/fair_baselines.md), so the comparison is exact on the CPU
+the file was written on and to 1e-5 elsewhere.
 """
 
 from __future__ import annotations
