@@ -68,6 +68,38 @@ def table(found: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the methods of the cost table, in its column order
+COST_METHODS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")
+
+
+def cost(out: Path, suites=VERDICT) -> str:
+    """Each method's median frames/s over its runs in each suite (as the runs' summaries
+    record them, two runs at a time on this machine), and DCRL's as a share of the recurrent
+    baseline's; the table of docs/results.md's wall-time question."""
+    import statistics
+
+    lines = [
+        "| suite | " + " | ".join(COST_METHODS) + " | DCRL / recurrent |",
+        "|---" * (len(COST_METHODS) + 2) + "|",
+    ]
+    for suite in suites:
+        _, frames, games, methods = SUITES[suite]
+        cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        medians = {}
+        for m in COST_METHODS:
+            fps = [r.summary["fps"] for g in games for r in cells.get((g, m), [])
+                   if r.summary.get("fps")]  # fmt: skip
+            medians[m] = statistics.median(fps) if fps else None
+        text = [f"{medians[m]:,.0f}" if medians[m] else "-" for m in COST_METHODS]
+        ratio = (
+            f"{medians['dcrl'] / medians['recurrent']:.2f}"
+            if medians["dcrl"] and medians["recurrent"]
+            else "-"
+        )
+        lines.append(f"| `{suite}` | " + " | ".join(text) + f" | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 def figure(found: list[dict], path: Path) -> None:
     """Every suite's ``P(DCRL > baseline)`` with its 95 % interval, one row per pair."""
     import matplotlib
@@ -100,10 +132,13 @@ def figure(found: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def update_doc(doc: Path, text: str, png: Path) -> None:
-    """Put ``text`` between the doc's ``<!-- suite:verdict -->`` markers."""
+def update_doc(doc: Path, text: str, png: Path, costs: str) -> None:
+    """Put the verdict between the doc's ``<!-- suite:verdict -->`` markers, the costs between
+    its ``<!-- suite:cost -->`` markers."""
     head, tail = split_doc(doc, "verdict")
     doc.write_text(f"{head}\n{text.strip()}\n\n![P(DCRL > baseline) per suite]({png})\n{tail}")
+    head, tail = split_doc(doc, "cost")
+    doc.write_text(f"{head}\n{costs.strip()}\n{tail}")
 
 
 def main() -> None:
@@ -116,14 +151,16 @@ def main() -> None:
     suites = args.suites.split(",") if args.suites else list(VERDICT)
     if args.doc:
         split_doc(Path(args.doc), "verdict")
+        split_doc(Path(args.doc), "cost")
     found = rows(Path(args.out), Path(args.records) if args.records else None, suites)
-    text = table(found)
+    text, costs = table(found), cost(Path(args.out), suites)
     print(text)
+    print(costs)
     if args.doc:
         doc = Path(args.doc)
         (doc.parent / "results").mkdir(exist_ok=True)
         figure(found, doc.parent / "results" / "overview.png")
-        update_doc(doc, text, Path("results") / "overview.png")
+        update_doc(doc, text, Path("results") / "overview.png", costs)
 
 
 if __name__ == "__main__":
