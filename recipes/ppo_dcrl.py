@@ -36,8 +36,8 @@ EXAMPLES = """\
   python recipes/ppo_dcrl.py                                  # DCRL on DoorKey-5x5, 3x3 view
   python recipes/ppo_dcrl.py --algo uaac --env MiniGrid-Empty-Random-6x6-v0   # a baseline
   python recipes/ppo_dcrl.py --collector async --threads 1    # collect while learning
-  python recipes/ppo_dcrl.py --resume runs/ppo_dcrl           # continue a stopped run
   python recipes/ppo_dcrl.py --env Pendulum-P-v1 --total-frames 300000   # continuous actions
+  python recipes/ppo_dcrl.py --resume runs/ppo_dcrl           # continue a stopped run
 """
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ from torchrl_dcrl.training.checkpoint import load_checkpoint
 from torchrl_dcrl.training.defaults import control_defaults
 
 ROOT = Path(__file__).parents[1]
-MUJOCO = importlib.util.find_spec("mujoco") is not None
+MUJOCO = all(importlib.util.find_spec(m) is not None for m in ("mujoco", "imageio"))
 LOW, HIGH = torch.tensor([-2.0, 0.0]), torch.tensor([0.5, 3.0])  # asymmetric bounds
 SPEC = Composite(observation=Unbounded((3,)), state=Unbounded((5,)))
 ACTIONS = Bounded(LOW, HIGH, (2,))

@@ -196,7 +196,7 @@ def test_every_fixed_choice_option_is_checked_when_set_from_python():
     found = choices()
     assert set(found) == {
         "algo", "objective", "beta_schedule", "miniworld_state", "previous_action", "optimizer",
-        "grad_clip", "grid_coding", "embedding_norm", "logger", "collector",
+        "grad_clip", "grid_coding", "embedding_norm", "logger", "collector", "memory",
     }  # fmt: skip
     assert found["objective"] == ("ppo", "a2c") and found["algo"] == ALGORITHMS
     # the encoder's own lists are the config's

@@ -216,7 +216,7 @@ def make_control_env(
             None: raw observations and rewards.
 
     Raises:
-        ImportError: MuJoCo is not installed (for the MuJoCo tasks).
+        ImportError: MuJoCo (or imageio, which gymnasium's MuJoCo tasks import) is not installed.
         ValueError: an unknown id (the closest ids are named).
 
     Examples:
@@ -227,7 +227,8 @@ def make_control_env(
     """
     base, _, _ = _parse(env_id)
     if not base.startswith("Pendulum"):
-        try:
+        try:  # the [mujoco] extra: MuJoCo and what gymnasium's MuJoCo tasks import with it
+            import imageio  # noqa: F401
             import mujoco  # noqa: F401
         except ImportError as err:
             raise ImportError(
