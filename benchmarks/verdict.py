@@ -107,7 +107,7 @@ def figure(found: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 0.32 * len(found) + 1.2), dpi=100)
+    fig, ax = plt.subplots(figsize=(8, 0.32 * len(found) + 1.2), dpi=100)
     labels = []
     for i, row in enumerate(found):
         p = row["improvement"]
@@ -120,7 +120,7 @@ def figure(found: list[dict], path: Path) -> None:
     ax.set_yticks(range(len(found)), labels, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
-    ax.set_xlabel("P(DCRL > baseline): a run of DCRL beats a run of the baseline on the same game")
+    ax.set_xlabel("P(DCRL > baseline): a DCRL run beats a baseline run on the same game")
     ax.set_title(
         "95 % intervals, runs resampled within games; colour: the verdict on the return "
         "difference\n(green better, grey level, red worse; games and runs resampled)",

@@ -545,3 +545,60 @@ def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tm
     assert "| 1.000 [1.000, 1.000] |" in recurrent  # every DCRL run beats every recurrent one
     verdict.figure(found, tmp_path / "overview.png")
     assert (tmp_path / "overview.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_tuning_rule_keeps_the_default_unless_another_is_clearly_higher():
+    choose = benchmark("tuning").choose
+    assert choose({"scale_layer": 0.50, "raw_layer": 0.519}) == "scale_layer"  # within 0.02
+    assert choose({"scale_layer": 0.50, "raw_layer": 0.52}) == "raw_layer"  # 0.02 is enough
+    assert choose({"scale_layer": 0.50, "raw_layer": 0.60, "scale_none": 0.61}) == "scale_none"
+    assert choose({"scale_layer": 0.70, "raw_layer": 0.60}) == "scale_layer"
+
+
+def test_the_tuning_report_chooses_per_method_only_with_every_run_and_compares_the_choices(
+    tmp_path,
+):
+    tuning, suites, records = benchmark("tuning"), benchmark("suites"), benchmark("records")
+    games, conds = suites.TUNING_GAMES, list(suites.CONDITIONINGS)
+    # every method 0.5 under every conditioning but one: the recurrent baseline 0.8 at
+    # scale_none, DCRL 0.9 at raw_layer; Oracle Guiding lacks its last run at raw_none
+    for game in games:
+        for method in suites.TUNED_METHODS:
+            for c in conds:
+                value = {("recurrent", "scale_none"): 0.8, ("dcrl", "raw_layer"): 0.9}.get(
+                    (method, c), 0.5
+                )
+                cell = records.cell_dir(tmp_path, "paper_tuning", game, f"{method}-{c}", 100_000, 3)
+                for seed in (0, 1, 2):
+                    if (method, c, game, seed) == ("oracle_guiding", "raw_none", games[-1], 2):
+                        continue
+                    _write_summary(cell, seed, value, value)
+    cells = records.load_cells(
+        tmp_path, "paper_tuning", games, list(suites.SUITES["paper_tuning"].methods), 100_000, 3
+    )
+    assert tuning.choices(cells, games, [0, 1, 2]) == {
+        "recurrent": "scale_none", "aac": "scale_layer", "uaac": "scale_layer",
+        "oracle_guiding": None, "dcrl": "raw_layer",
+    }  # fmt: skip
+    text = tuning.report(cells, games, [0, 1, 2], 100_000)
+    assert "| recurrent | 0.500 (n=9) | **0.800 (n=9)** | 0.500 (n=9) | 0.500 (n=9) |" in text
+    assert "| oracle_guiding |" in text and "0.500 (n=8) | runs missing |" in text
+    rows = [line for line in text.splitlines() if line.startswith("| every method")]
+    assert "| recurrent (`scale_layer`) | 3 x 3 | +0.000 [+0.000, +0.000] |" in rows[0]
+    # the choices are compared only once every method has one
+    assert "each method at its choice" not in text
+    # with the last run in, each method is compared at its own choice
+    cell = records.cell_dir(
+        tmp_path, "paper_tuning", games[-1], "oracle_guiding-raw_none", 100_000, 3
+    )
+    _write_summary(cell, 2, 0.5, 0.5)
+    cells = records.load_cells(
+        tmp_path, "paper_tuning", games, list(suites.SUITES["paper_tuning"].methods), 100_000, 3
+    )
+    chosen = [
+        line
+        for line in tuning.report(cells, games, [0, 1, 2], 100_000).splitlines()
+        if line.startswith("| each method at its choice")
+    ]
+    assert "| recurrent (`scale_none`) | 3 x 3 | +0.100 [+0.100, +0.100] |" in chosen[0]
+    assert "| aac (`scale_layer`) | 3 x 3 | +0.400 [+0.400, +0.400] |" in chosen[1]
