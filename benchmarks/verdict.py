@@ -15,6 +15,7 @@ only; trains nothing.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from records import load_cells, restore
@@ -33,11 +34,15 @@ VERDICT = {
 TARGET = "dcrl"
 
 
-def rows(out: Path, records: Path | None, suites=VERDICT) -> list[dict]:
-    """One row per (suite, baseline): what :func:`report.compare` finds, with names."""
+def rows(out: Path, records: Path | None, suites=VERDICT, without=()) -> list[dict]:
+    """One row per (suite, baseline): what :func:`report.compare` finds, with names.
+
+    ``without``: games left out of every suite (how much of a difference do they carry?).
+    """
     found = []
     for suite in suites:
         defaults, frames, games, methods = SUITES[suite]
+        games = [g for g in games if g not in without]
         names = [m for m in methods if not m.startswith(TARGET)]  # the baselines, not variants
         if records:
             restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
@@ -87,8 +92,8 @@ def cost(out: Path, suites=VERDICT) -> str:
         cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
         medians = {}
         for m in COST_METHODS:
-            fps = [r.summary["fps"] for g in games for r in cells.get((g, m), [])
-                   if r.summary.get("fps")]  # fmt: skip
+            fps = [f for g in games for r in cells.get((g, m), [])
+                   if (f := r.summary.get("fps")) and math.isfinite(f)]  # fmt: skip
             medians[m] = statistics.median(fps) if fps else None
         text = [f"{medians[m]:,.0f}" if medians[m] else "-" for m in COST_METHODS]
         ratio = (
@@ -147,12 +152,18 @@ def main() -> None:
     parser.add_argument("--records", default="", metavar="DIR")
     parser.add_argument("--doc", default="", metavar="MD")
     parser.add_argument("--suites", default="", help="comma-separated (default: every one)")
+    parser.add_argument(
+        "--without", default="", help="comma-separated games to leave out (printed only)"
+    )
     args = parser.parse_args()
     suites = args.suites.split(",") if args.suites else list(VERDICT)
+    without = args.without.split(",") if args.without else []
+    if without and args.doc:
+        parser.error("--without prints only: the results page holds every game")
     if args.doc:
         split_doc(Path(args.doc), "verdict")
         split_doc(Path(args.doc), "cost")
-    found = rows(Path(args.out), Path(args.records) if args.records else None, suites)
+    found = rows(Path(args.out), Path(args.records) if args.records else None, suites, without)
     text, costs = table(found), cost(Path(args.out), suites)
     print(text)
     print(costs)

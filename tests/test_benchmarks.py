@@ -416,6 +416,10 @@ def test_report_gives_each_runs_frames_per_second_as_median_and_range(tmp_path):
         _write_summary(tmp_path / "a2c" / games[0] / "dcrl", seed, 0.5, 0.5, fps)
     _write_summary(tmp_path / "a2c" / games[1] / "dcrl", 0, 0.5, 0.5, 2000.0)
     _write_summary(tmp_path / "a2c" / games[0] / "recurrent", 0, 0.5, 0.5)  # no fps recorded
+    # a run whose time was not kept: its fps is null, read as NaN, and left out
+    _write_summary(tmp_path / "a2c" / games[1] / "dcrl", 1, 0.5, 0.5)
+    summary = tmp_path / "a2c" / games[1] / "dcrl" / "seed1" / "summary.json"
+    summary.write_text(json.dumps({**json.loads(summary.read_text()), "fps": None}))
     text = report("a2c", games, ["dcrl", "recurrent"], tmp_path, 100_000, 3)
     rows = text[text.index("frames/s of each run") :].splitlines()
     assert "| DoorKey-5x5-v0 | 1,100 (980-1,500) | - |" in rows
