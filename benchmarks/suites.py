@@ -205,6 +205,26 @@ TUNING_GAMES = [
     "MiniGrid-LavaGapS6-v0",
     "MiniGrid-MultiRoom-N2-S4-v0",
 ]
+#: each method's own conditioning, as benchmarks/tuning.py's rule chose it on TUNING_GAMES from
+#: paper_tuning's runs (docs/results/fair_baselines.md; a test checks it against the records)
+TUNED = {
+    "recurrent": "TBD",
+    "aac": "TBD",
+    "uaac": "TBD",
+    "oracle_guiding": "TBD",
+    "dcrl": "TBD",
+}
+#: paper_27's methods
+PAPER_27_METHODS = ("recurrent", "aac", "uaac", "dcrl")
+#: paper_27's games with the tuning games last, so that a partial paper_27_tuned covers the
+#: games the choice was not made on first
+HELD_OUT_FIRST = [g for g in GAMES_27 if g not in TUNING_GAMES] + TUNING_GAMES
+
+
+def tuned(method: str) -> dict[str, object]:
+    """``method``'s overrides at its :data:`TUNED` conditioning (none at the default)."""
+    choice = TUNED[method]
+    return {"algo": method, **({} if choice == "scale_layer" else CONDITIONINGS[choice])}
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -355,6 +375,11 @@ SUITES = {
             {f"{a}-{c}": {"algo": a, **o} for a in TUNED_METHODS for c, o in CONDITIONINGS.items()}
         ),
     ),
+    # issue 31: paper_27 with each method at its own conditioning (TUNED), to confirm the
+    # choice, or not, on the 24 games it was not made on
+    "paper_27_tuned": Suite(
+        a2c_defaults, 100_000, HELD_OUT_FIRST, image_only({m: tuned(m) for m in PAPER_27_METHODS})
+    ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(
@@ -390,6 +415,12 @@ SHARED = {
     "paper_tuning": {
         **{f"{m}-scale_layer": ("paper_27", m) for m in ("recurrent", "aac", "uaac", "dcrl")},
         "oracle_guiding-scale_layer": ("paper_a2c", "oracle_guiding"),
+    },
+    # a method at the default is paper_27's own cell; one at another conditioning is the
+    # tuning's cell on the tuning games
+    "paper_27_tuned": {
+        m: ("paper_27", m) if TUNED[m] == "scale_layer" else ("paper_tuning", f"{m}-{TUNED[m]}")
+        for m in PAPER_27_METHODS
     },
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
