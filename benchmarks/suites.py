@@ -207,12 +207,13 @@ TUNING_GAMES = [
 ]
 #: each method's own conditioning, as benchmarks/tuning.py's rule chose it on TUNING_GAMES from
 #: paper_tuning's runs (docs/results/fair_baselines.md; a test checks it against the records)
+#: (the default everywhere until the tuning has every run)
 TUNED = {
-    "recurrent": "TBD",
-    "aac": "TBD",
-    "uaac": "TBD",
-    "oracle_guiding": "TBD",
-    "dcrl": "TBD",
+    "recurrent": "scale_layer",
+    "aac": "scale_layer",
+    "uaac": "scale_layer",
+    "oracle_guiding": "scale_layer",
+    "dcrl": "scale_layer",
 }
 #: paper_27's methods
 PAPER_27_METHODS = ("recurrent", "aac", "uaac", "dcrl")
