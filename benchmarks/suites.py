@@ -206,14 +206,13 @@ TUNING_GAMES = [
     "MiniGrid-MultiRoom-N2-S4-v0",
 ]
 #: each method's own conditioning, as benchmarks/tuning.py's rule chose it on TUNING_GAMES from
-#: paper_tuning's runs (docs/results/fair_baselines.md; a test checks it against the records)
-#: (the default everywhere until the tuning has every run)
+#: paper_tuning's 180 runs (docs/results/fair_baselines.md; a test checks it against the records)
 TUNED = {
-    "recurrent": "scale_layer",
-    "aac": "scale_layer",
-    "uaac": "scale_layer",
-    "oracle_guiding": "scale_layer",
-    "dcrl": "scale_layer",
+    "recurrent": "scale_none",
+    "aac": "raw_layer",
+    "uaac": "raw_layer",
+    "oracle_guiding": "raw_layer",
+    "dcrl": "scale_layer",  # raw_layer 0.865 against 0.851: within the rule's 0.02
 }
 #: paper_27's methods
 PAPER_27_METHODS = ("recurrent", "aac", "uaac", "dcrl")

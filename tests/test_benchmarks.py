@@ -606,3 +606,23 @@ def test_the_tuning_report_chooses_per_method_only_with_every_run_and_compares_t
     ]
     assert "| recurrent (`scale_none`) | 3 x 3 | +0.100 [+0.100, +0.100] |" in chosen[0]
     assert "| aac (`scale_layer`) | 3 x 3 | +0.400 [+0.400, +0.400] |" in chosen[1]
+
+
+def test_the_tuned_suite_runs_each_method_at_the_choice_the_records_give(tmp_path):
+    tuning, suites, records = benchmark("tuning"), benchmark("suites"), benchmark("records")
+    _, frames, games, methods = suites.SUITES["paper_tuning"]
+    root = ROOT / "benchmarks" / "records"
+    records.restore(root, tmp_path, "paper_tuning", games, list(methods), frames, 3)
+    cells = records.load_cells(tmp_path, "paper_tuning", games, list(methods), frames, 3)
+    assert tuning.choices(cells, games, [0, 1, 2]) == suites.TUNED
+    # the held-out games come first; on a tuning game a changed method reads the tuning's cell
+    assert suites.SUITES["paper_27_tuned"].games[-3:] == suites.TUNING_GAMES
+    for method in suites.PAPER_27_METHODS:
+        choice = suites.TUNED[method]
+        (run,) = suites.runs_of("paper_27_tuned", games[:1], [method], [0], frames, 3)
+        owner = "paper_a2c" if choice == "scale_layer" else "paper_tuning"  # DoorKey-5x5
+        label = method if choice == "scale_layer" else f"{method}-{choice}"
+        assert run.name == f"{owner}/{games[0]}/{label}/seed0"
+        assert dict(run.overrides).get("grid_coding", "scale") == suites.CONDITIONINGS[choice][
+            "grid_coding"
+        ]
