@@ -623,6 +623,7 @@ def test_the_tuned_suite_runs_each_method_at_the_choice_the_records_give(tmp_pat
         owner = "paper_a2c" if choice == "scale_layer" else "paper_tuning"  # DoorKey-5x5
         label = method if choice == "scale_layer" else f"{method}-{choice}"
         assert run.name == f"{owner}/{games[0]}/{label}/seed0"
-        assert dict(run.overrides).get("grid_coding", "scale") == suites.CONDITIONINGS[choice][
-            "grid_coding"
-        ]
+        assert (
+            dict(run.overrides).get("grid_coding", "scale")
+            == suites.CONDITIONINGS[choice]["grid_coding"]
+        )
