@@ -53,6 +53,7 @@ def test_env_throughput_smoke():
     assert "make_env (TorchRL)" in out and "steps/s" in out
 
 
+@pytest.mark.slow  # about 140 s (three libraries' PPO and A2C start up): `pytest -m slow`
 def test_training_throughput_smoke_with_peers():
     out = run("benchmarks/throughput.py", "--frames", "200", "--rounds", "1")
     for name in ("ours PPO dcrl", "torch-ac PPO", "sb3-contrib RecurrentPPO", "torch-ac A2C"):
@@ -560,9 +561,11 @@ def test_the_tuning_rule_keeps_the_default_unless_another_is_clearly_higher():
 
 
 def test_the_tuning_report_chooses_per_method_only_with_every_run_and_compares_the_choices(
-    tmp_path,
+    tmp_path, monkeypatch
 ):
     tuning, suites, records = benchmark("tuning"), benchmark("suites"), benchmark("records")
+    # every run of a cell scores the same, so each interval is a point whatever the resamples
+    monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)
     games, conds = suites.TUNING_GAMES, list(suites.CONDITIONINGS)
     # every method 0.5 under every conditioning but one: the recurrent baseline 0.8 at
     # scale_none, DCRL 0.9 at raw_layer; Oracle Guiding lacks its last run at raw_none
