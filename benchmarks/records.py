@@ -9,6 +9,7 @@ re-made on a fresh clone.
 
 from __future__ import annotations
 
+import math
 import shutil
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -135,6 +136,12 @@ class RunRecord:
     def beta(self) -> list[float]:
         """DCRL's logged base beta per update (empty for a method without one)."""
         return read_scalar(self.directory / "metrics" / "scalars", "train/beta")[1]
+
+    @property
+    def fps(self) -> float | None:
+        """The run's whole-run frames/s, None where its summary kept no time (null or absent)."""
+        fps = self.summary.get("fps")
+        return fps if fps is not None and math.isfinite(fps) else None
 
     def speed(self, frames: int) -> float:
         """The learning speed over ``frames``: the mean height of the curve."""

@@ -59,7 +59,7 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
     """The suite's markdown tables from its loaded runs (:func:`records.load_cells`)."""
     rows, speed, reach, fps = {}, {}, {}, {}
     for key, runs in cells.items():
-        fps[key] = [f for r in runs if (f := r.summary.get("fps")) and math.isfinite(f)]
+        fps[key] = [r.fps for r in runs if r.fps is not None]
         rows[key] = (
             mean_se([r.summary["train_return"] for r in runs]),
             mean_se([r.summary["eval_return"] for r in runs]),

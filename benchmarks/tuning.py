@@ -67,15 +67,19 @@ def means_of(cells: Cells, games, method: str, seeds) -> dict[str, tuple[float, 
     return out
 
 
-def choices(cells: Cells, games, seeds) -> dict[str, str | None]:
-    """method -> its conditioning by :func:`choose`, None while some of its runs are missing."""
+def choices(cells: Cells, games, seeds, means=None) -> dict[str, str | None]:
+    """method -> its conditioning by :func:`choose`, None while some of its runs are missing.
+
+    ``means``: each method's :func:`means_of`, if already computed.
+    """
     full = len(games) * len(seeds)
-    found = {}
-    for m in TUNED_METHODS:
-        means = means_of(cells, games, m, seeds)
-        complete = all(n == full for _, n in means.values())
-        found[m] = choose({c: v for c, (v, _) in means.items()}) if complete else None
-    return found
+    means = means or {m: means_of(cells, games, m, seeds) for m in TUNED_METHODS}
+    return {
+        m: choose({c: v for c, (v, _) in means[m].items()})
+        if all(n == full for _, n in means[m].values())
+        else None
+        for m in TUNED_METHODS
+    }
 
 
 def _renamed(cells: Cells, games, pick: dict[str, str]) -> Cells:
@@ -86,7 +90,8 @@ def _renamed(cells: Cells, games, pick: dict[str, str]) -> Cells:
 def report(cells: Cells, games, seeds, frames: int) -> str:
     """The three tables of the module's docstring, markdown."""
     conds = list(CONDITIONINGS)
-    picked = choices(cells, games, seeds)
+    measured = {m: means_of(cells, games, m, seeds) for m in TUNED_METHODS}
+    picked = choices(cells, games, seeds, measured)
     lines = [
         f"**Each method's mean final training return under each conditioning, over "
         f"{len(games)} games x {len(seeds)} seeds (n: the runs finished); the rule's choice "
@@ -96,13 +101,11 @@ def report(cells: Cells, games, seeds, frames: int) -> str:
         "| method | " + " | ".join(f"`{c}`" for c in conds) + " | choice |",
         "|---" * (len(conds) + 2) + "|",
     ]
-    all_means = {}
+    all_means = {m: {c: v for c, (v, _) in measured[m].items()} for m in TUNED_METHODS}
     for m in TUNED_METHODS:
-        means = means_of(cells, games, m, seeds)
-        all_means[m] = {c: v for c, (v, _) in means.items()}
         text = []
         for c in conds:
-            value, n = means[c]
+            value, n = measured[m][c]
             cell = f"{value:.3f} (n={n})" if n else "-"
             text.append(f"**{cell}**" if picked[m] == c else cell)
         choice = f"`{picked[m]}`" if picked[m] else "runs missing"

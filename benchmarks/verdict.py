@@ -15,7 +15,6 @@ only; trains nothing.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from records import load_cells, restore
@@ -92,8 +91,7 @@ def cost(out: Path, suites=VERDICT) -> str:
         cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
         medians = {}
         for m in COST_METHODS:
-            fps = [f for g in games for r in cells.get((g, m), [])
-                   if (f := r.summary.get("fps")) and math.isfinite(f)]  # fmt: skip
+            fps = [r.fps for g in games for r in cells.get((g, m), []) if r.fps is not None]
             medians[m] = statistics.median(fps) if fps else None
         text = [f"{medians[m]:,.0f}" if medians[m] else "-" for m in COST_METHODS]
         ratio = (

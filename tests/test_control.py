@@ -223,3 +223,11 @@ def test_the_memoryless_actor_acts_on_the_current_observation_alone():
 def test_unknown_control_ids_name_the_closest():
     with pytest.raises(ValueError, match=r"did you mean 'HalfCheetah-P-v5'"):
         make_env("HalfCheetah-P-v4", num_envs=1)
+
+
+def test_make_env_routes_exactly_the_control_tasks_to_make_control_env():
+    from torchrl_dcrl.envs.control import CONTROL_TASKS
+    from torchrl_dcrl.envs.factory import CONTROL_PREFIXES
+
+    # factory.py lists the tasks itself (it imports no suite module until one is asked for)
+    assert {p.removesuffix("-") for p in CONTROL_PREFIXES} == set(CONTROL_TASKS)

@@ -76,10 +76,7 @@ def env_factory(
         TypeError: ``env`` is an env instance, or not callable.
     """
     if env is None:
-        kwargs = env_kwargs(config)
-        if statistics is not None:
-            kwargs["statistics"] = statistics
-        return partial(_suite_env, config.env, config.device, kwargs)
+        return partial(_suite_env, config.env, config.device, env_kwargs(config, statistics))
     if isinstance(env, EnvBase) or not callable(env):
         raise TypeError(
             f"env must be a factory, got a {type(env).__name__}: the loop builds its envs "

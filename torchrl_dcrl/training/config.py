@@ -296,10 +296,12 @@ class TrainConfig:
         return out
 
 
-def env_kwargs(config: TrainConfig) -> dict[str, Any]:
+def env_kwargs(config: TrainConfig, statistics: dict | None = None) -> dict[str, Any]:
     """The suite-specific ``make_env`` arguments of ``config``.
 
-    MiniGrid's view size; MiniWorld's state and resolution; POPGym's previous action.
+    MiniGrid's view size; MiniWorld's state and resolution; POPGym's previous action; and,
+    given ``statistics``, a continuous-control run's normalization (``make_control_env``'s
+    ``statistics``: :func:`~torchrl_dcrl.envs.control.initial_statistics`).
 
     Examples:
         >>> env_kwargs(TrainConfig(env="MiniWorld-WallGap-v0", obs_size="30x40"))
@@ -307,14 +309,17 @@ def env_kwargs(config: TrainConfig) -> dict[str, Any]:
         >>> env_kwargs(TrainConfig(env="popgym-CountRecallEasy-v0", previous_action="on"))
         {'previous_action': True}
     """
+    kwargs: dict[str, Any] = {}
     if config.env.startswith("MiniGrid-"):
-        return {"agent_view_size": config.agent_view_size}
-    if config.env.startswith("MiniWorld-"):
+        kwargs = {"agent_view_size": config.agent_view_size}
+    elif config.env.startswith("MiniWorld-"):
         height, width = _obs_size(config.obs_size)
-        return {"state": config.miniworld_state, "obs_height": height, "obs_width": width}
-    if config.env.startswith("popgym-"):
-        return {"previous_action": _PREVIOUS_ACTION[config.previous_action]}
-    return {}
+        kwargs = {"state": config.miniworld_state, "obs_height": height, "obs_width": width}
+    elif config.env.startswith("popgym-"):
+        kwargs = {"previous_action": _PREVIOUS_ACTION[config.previous_action]}
+    if statistics is not None:
+        kwargs["statistics"] = statistics
+    return kwargs
 
 
 #: ``--previous-action`` -> ``make_popgym_env(previous_action=...)``

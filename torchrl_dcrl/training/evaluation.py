@@ -31,10 +31,7 @@ def run_env_kwargs(config: TrainConfig, checkpoint: dict) -> dict:
     ``env_kwargs(config)``, and a continuous-control run's normalization as its checkpoint
     holds it (the statistics the run was trained with, never new ones).
     """
-    kwargs = env_kwargs(config)
-    if checkpoint.get("env_statistics") is not None:
-        kwargs["statistics"] = checkpoint["env_statistics"]
-    return kwargs
+    return env_kwargs(config, checkpoint.get("env_statistics"))
 
 
 def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
