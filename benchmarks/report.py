@@ -30,6 +30,8 @@ from curves import (
 from records import RunRecord, load_cells
 from suites import MMER_WINDOW, TARGET, early_frames, home
 
+from torchrl_dcrl.envs.factory import control_task
+
 Cells = dict[tuple[str, str], list[RunRecord]]
 
 
@@ -51,8 +53,16 @@ def report(suite: str, games, methods, out: Path, frames: int, view: int, seeds=
     (out / suite / "results.md").write_text(text)
     plot_curves(cells, games, methods, out / suite / "curves.png", suite)
     (out / suite / "profiles.png").unlink(missing_ok=True)
-    plot_profiles(cells, games, methods, out / suite / "profiles.png", suite)
+    if one_scale(games):
+        plot_profiles(cells, games, methods, out / suite / "profiles.png", suite)
     return text
+
+
+def one_scale(games) -> bool:
+    """Whether the games' returns share a scale (MiniGrid's and POPGym's lie in [-1, 1] or [0,
+    1]), so that means, IQMs, profiles and a threshold over the games mean something; a
+    continuous-control task's return has its own scale."""
+    return not any(control_task(g) for g in games)
 
 
 def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> str:
@@ -69,8 +79,10 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
         reach[key] = [(r.name.removeprefix("seed"), frames_to(*r.curve, frames, THRESHOLD))
                       for r in runs]  # fmt: skip
 
-    # averaged over the games every method has run, so that the means compare the same games
+    # averaged over the games every method has run, so that the means compare the same games;
+    # never over games whose returns have scales of their own
     common = [g for g in games if all(not math.isnan(rows[g, m][0][0]) for m in methods)]
+    scaled = one_scale(games)
 
     def table(title: str, cell, averages: dict[str, object]) -> list[str]:
         """A markdown table: a row per game of ``cell(game, method)``, then the averages."""
@@ -79,7 +91,7 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
         for game in games:
             text = " | ".join(cell(game, m) for m in methods)
             lines.append(f"| {game.removeprefix('MiniGrid-')} | {text} |")
-        for label, value in averages.items():
+        for label, value in averages.items() if scaled else ():
             # each game's mean over seeds, then their mean and standard error over the games
             means = [fmt(mean_se([value(g, m) for g in common])) if common else "-"
                      for m in methods]  # fmt: skip
@@ -124,12 +136,13 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
             lambda g, m: fmt(mmer[g, m]),
             {"": lambda g, m: mmer[g, m][0]},
         )
-    lines += [""] + table(
-        f"frames until the training-return curve first reaches {THRESHOLD}, per seed "
-        "(seed: frames; never: not within the budget)",
-        seeds_reach,
-        {},
-    )
+    if scaled:
+        lines += [""] + table(
+            f"frames until the training-return curve first reaches {THRESHOLD}, per seed "
+            "(seed: frames; never: not within the budget)",
+            seeds_reach,
+            {},
+        )
     lines += [""] + table(
         "frames/s of each run (the whole run, as its summary records it; the suite runs "
         "them two at a time on this 2-core machine), median (min-max) over seeds",
@@ -144,8 +157,9 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
         lines += ["", "Same runs as another suite's, read from there: " + ", ".join(shared) + "."]
     target = TARGET.get(suite, "dcrl")
     if target in methods and len(methods) > 1:
-        lines += ["", versus(suite, games, target, methods, cells, frames).rstrip("\n")]
-    if table := aggregate_table(suite, games, methods, cells, frames):
+        compared = (versus if scaled else per_task)(suite, games, target, methods, cells, frames)
+        lines += ["", compared.rstrip("\n")]
+    if scaled and (table := aggregate_table(suite, games, methods, cells, frames)):
         lines += ["", table.rstrip("\n")]
     return "\n".join(lines) + "\n"
 
@@ -262,6 +276,40 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         f"every method ran, ties with the best (within 0.01) in {tied}, and is below the best in "
         f"{len(common) - best - tied}.",
     ]
+    return "\n".join(lines) + "\n"
+
+
+def per_task(suite: str, games, target: str, methods, cells: Cells, frames: int) -> str:
+    """``target`` against each other method task by task, for tasks whose returns have scales
+    of their own (continuous control, where a mean over tasks means nothing).
+
+    Per task, over the seeds both finished: the difference of the final training return and
+    ``P(target > baseline)``, runs resampled (rliable). Over every task only the probability
+    of improvement, which does not depend on the returns' scales.
+    """
+    lines = [
+        f"### Suite `{suite}`: `{target}` against each baseline, task by task: rliable's 95 % "
+        "intervals, runs resampled",
+        "",
+        f"| baseline | task | seeds | training return difference | P(`{target}` > baseline), "
+        "training return |",
+        "|---|---|---|---|---|",
+    ]
+    for other in (m for m in methods if m != target):
+        for game in games:
+            found = compare(cells, [game], target, other, suite, frames)
+            if found["seeds"] >= 2:
+                within = found["differences"]["training return"][0]
+                lines.append(
+                    f"| `{other}` | {game} | {found['seeds']} | {_estimate(within)} | "
+                    f"{_estimate(found['improvement'], sign=False)} |"
+                )
+        found = compare(cells, games, target, other, suite, frames)
+        if found["seeds"] >= 2:
+            lines.append(
+                f"| `{other}` | **every task** | {found['seeds']} x {found['games']} | - | "
+                f"{_estimate(found['improvement'], sign=False)} |"
+            )
     return "\n".join(lines) + "\n"
 
 

@@ -17,6 +17,11 @@ between the ``<!-- suite:tuning_choice -->`` markers of ``--doc``:
    largest shortfall of any method from its own best.
 
 A method is chosen for only when each of its conditionings has every run (games x seeds).
+
+Then the confirmation on the games the choice was not made on (:func:`confirm`, between the
+``<!-- suite:tuning_confirm -->`` markers): on ``paper_27``'s games outside the tuning's, each
+changed method at its choice (``paper_27_tuned``) against itself at the default
+(``paper_27``), and DCRL against each baseline at the default and at the baseline's choice.
 Reads runs only; trains nothing.
 """
 
@@ -28,9 +33,19 @@ from pathlib import Path
 
 from records import load_cells, restore
 from report import Cells, compare, split_doc
-from suites import CONDITIONINGS, DEFAULT_VIEW, SUITES, TUNED_METHODS, TUNING_GAMES
+from suites import (
+    CONDITIONINGS,
+    DEFAULT_VIEW,
+    PAPER_27_METHODS,
+    SUITES,
+    TUNED,
+    TUNED_METHODS,
+    TUNING_GAMES,
+)
 
 SUITE = "paper_tuning"
+#: the suites of the confirmation: every method at its choice, and every method at the default
+CONFIRM, AT_DEFAULT = "paper_27_tuned", "paper_27"
 #: the recipes' conditioning, the one a choice has to beat
 DEFAULT = "scale_layer"
 #: how much higher a conditioning's mean must be to replace the default (issue 31's rule)
@@ -157,6 +172,80 @@ def report(cells: Cells, games, seeds, frames: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def held_out() -> list[str]:
+    """``paper_27``'s games the choice was not made on, in the tuned suite's order."""
+    return [g for g in SUITES[CONFIRM].games if g not in TUNING_GAMES]
+
+
+def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
+    """Does each choice hold on ``games``? Two tables, markdown.
+
+    ``default``: cells of every method at the default conditioning (``paper_27``); ``tuned``:
+    cells of every method at its :data:`suites.TUNED` choice (``paper_27_tuned``). First, each
+    method whose choice is not the default against itself at the default; then DCRL against
+    each baseline, every method at the default and then each at its choice. Each over the
+    seeds both sides finished on every game, rliable's paired differences.
+    """
+    cells = {
+        **{(g, f"{m}@default"): default[g, m] for g in games for m in PAPER_27_METHODS},
+        **{(g, f"{m}@choice"): tuned[g, m] for g in games for m in PAPER_27_METHODS},
+    }
+
+    def row(a: str, b: str) -> tuple[str, dict] | None:
+        found = compare(cells, games, a, b, AT_DEFAULT, frames)
+        if found["seeds"] < 2:
+            return None
+        within, across = found["differences"]["training return"]
+        speed = found["differences"]["learning speed"][1]
+        return (
+            f"{found['seeds']} x {found['games']} | {within.text()} | {across.text()} | "
+            f"**{across.verdict}** | {found['improvement'].text(3, False)} | "
+            f"{speed.text() if speed else '-'} |"
+        ), found
+
+    head = (
+        "| seeds x games | training return difference, runs within games | the same, games "
+        "and runs | verdict (games and runs) | P(first > second), runs within games | "
+        "learning speed difference, games and runs |"
+    )
+    lines = [
+        f"**Each changed method at its choice minus itself at the default `{DEFAULT}`, on the "
+        f"{len(games)} games of `{AT_DEFAULT}` the choice was not made on**",
+        "",
+        "| method (choice) | " + head[2:],
+        "|---" * 7 + "|",
+    ]
+    for m in PAPER_27_METHODS:
+        if TUNED[m] != DEFAULT and (found := row(f"{m}@choice", f"{m}@default")):
+            lines.append(f"| {m} (`{TUNED[m]}`) | {found[0]}")
+    lines += [
+        "",
+        f"**`{TARGET}` (at `{TUNED[TARGET]}`) minus each baseline on the same {len(games)} "
+        "games: every method at the default, then each baseline at its choice**",
+        "",
+        "| baseline | setting | " + head[2:],
+        "|---" * 8 + "|",
+    ]
+    for m in PAPER_27_METHODS:
+        if m == TARGET:
+            continue
+        for label, side in (("default", "@default"), (f"its choice `{TUNED[m]}`", "@choice")):
+            if found := row(f"{TARGET}@default", f"{m}{side}"):
+                lines.append(f"| {m} | {label} | {found[0]}")
+    return "\n".join(lines) + "\n"
+
+
+def confirm_cells(out: Path, records: Path | None) -> tuple[Cells, Cells, int]:
+    """The cells :func:`confirm` reads (at the default, at the choice) and their frames."""
+    found = []
+    for suite in (AT_DEFAULT, CONFIRM):
+        _, frames, games, methods = SUITES[suite]
+        if records:
+            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        found.append(load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW))
+    return found[0], found[1], frames
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/suites")
@@ -168,15 +257,21 @@ def main() -> None:
     out, seeds = Path(args.out), [int(s) for s in args.seeds.split(",")]
     if args.doc:
         split_doc(Path(args.doc), "tuning_choice")
+        split_doc(Path(args.doc), "tuning_confirm")
     if args.records:
         restore(Path(args.records), out, SUITE, games, list(methods), frames, DEFAULT_VIEW)
     cells = load_cells(out, SUITE, games, list(methods), frames, DEFAULT_VIEW, seeds)
     text = report(cells, TUNING_GAMES, seeds, frames)
     print(text)
+    records = Path(args.records) if args.records else None
+    default, tuned, confirm_frames = confirm_cells(out, records)
+    confirmed = confirm(default, tuned, held_out(), confirm_frames)
+    print(confirmed)
     if args.doc:
         doc = Path(args.doc)
-        head, tail = split_doc(doc, "tuning_choice")
-        doc.write_text(f"{head}\n{text.strip()}\n{tail}")
+        for name, block in (("tuning_choice", text), ("tuning_confirm", confirmed)):
+            head, tail = split_doc(doc, name)
+            doc.write_text(f"{head}\n{block.strip()}\n{tail}")
 
 
 if __name__ == "__main__":

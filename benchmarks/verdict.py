@@ -19,11 +19,13 @@ from pathlib import Path
 
 from records import load_cells, restore
 from report import compare, split_doc
-from suites import DEFAULT_VIEW, SUITES
+from suites import DEFAULT_VIEW, SUITES, TUNING_GAMES
 
 #: suite -> how the verdict table names it: the suites whose comparison a reader decides on
 VERDICT = {
     "paper_27": "MiniGrid, paper's A2C protocol, 27 games",
+    "paper_27_tuned": "the same, each method at its own conditioning, the 24 games it was "
+    "not chosen on",
     "paper_a2c": "MiniGrid, paper's A2C protocol, 8 games",
     "a2c": "MiniGrid, A2C, heading observed, 8 games",
     "paper_ppo": "MiniGrid, PPO 5e5 frames, 4 games",
@@ -31,6 +33,9 @@ VERDICT = {
     "popgym": "POPGym, PPO 1e6 frames, 6 envs",
 }
 TARGET = "dcrl"
+#: suite -> games its verdict leaves out: a tuned suite is judged on the games the tuning did
+#: not choose on
+LEFT_OUT = {"paper_27_tuned": TUNING_GAMES}
 
 
 def rows(out: Path, records: Path | None, suites=VERDICT, without=()) -> list[dict]:
@@ -41,7 +46,7 @@ def rows(out: Path, records: Path | None, suites=VERDICT, without=()) -> list[di
     found = []
     for suite in suites:
         defaults, frames, games, methods = SUITES[suite]
-        games = [g for g in games if g not in without]
+        games = [g for g in games if g not in without and g not in LEFT_OUT.get(suite, ())]
         names = [m for m in methods if not m.startswith(TARGET)]  # the baselines, not variants
         if records:
             restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)

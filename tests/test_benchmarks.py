@@ -611,6 +611,48 @@ def test_the_tuning_report_chooses_per_method_only_with_every_run_and_compares_t
     assert "| aac (`scale_layer`) | 3 x 3 | +0.400 [+0.400, +0.400] |" in chosen[1]
 
 
+def test_the_confirmation_compares_each_choice_with_the_default_on_held_out_games(
+    tmp_path, monkeypatch
+):
+    tuning, suites, records = benchmark("tuning"), benchmark("suites"), benchmark("records")
+    monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)  # every interval is a point
+    games = tuning.held_out()[:2]
+    assert not set(games) & set(suites.TUNING_GAMES)
+    # at the default: recurrent 0.2, aac 0.3, uaac 0.5, dcrl 0.6; at the choices recurrent
+    # (scale_none) 0.5, aac (raw_layer) 0.3, uaac (raw_layer) 0.7; DCRL keeps the default
+    scores = {
+        "paper_27": {"recurrent": 0.2, "aac": 0.3, "uaac": 0.5, "dcrl": 0.6},
+        "paper_27_tuned": {"recurrent": 0.5, "aac": 0.3, "uaac": 0.7},
+    }
+    assert suites.TUNED["dcrl"] == tuning.DEFAULT  # so paper_27_tuned's DCRL is paper_27's
+    for suite, values in scores.items():
+        for method, value in values.items():
+            for game in games:
+                cell = records.cell_dir(tmp_path, suite, game, method, 100_000, 3)
+                for seed in (0, 1):
+                    _write_summary(cell, seed, value, value)
+    default, tuned, frames = tuning.confirm_cells(tmp_path, None)
+    text = tuning.confirm(default, tuned, games, frames)
+    rows = {
+        line.split(" | ")[0] + " | " + line.split(" | ")[1]: line
+        for line in text.splitlines()
+        if line.startswith("| ")
+    }
+    own = "| recurrent (`scale_none`) | 2 x 2 | +0.300 [+0.300, +0.300] | +0.300 [+0.300, +0.300]"
+    assert any(line.startswith(own) and "**better**" in line for line in rows.values())
+    assert any(
+        line.startswith("| aac (`raw_layer`) | 2 x 2 | +0.000 [+0.000, +0.000]")
+        for line in rows.values()
+    )
+    assert "| dcrl (" not in text.split("minus each baseline")[0]  # DCRL is not changed
+    assert rows["| recurrent | default"].startswith("| recurrent | default | 2 x 2 | +0.400")
+    assert rows["| recurrent | its choice `scale_none`"].startswith(
+        "| recurrent | its choice `scale_none` | 2 x 2 | +0.100 [+0.100, +0.100]"
+    )
+    assert "| uaac | its choice `raw_layer` | 2 x 2 | -0.100 [-0.100, -0.100] |" in text
+    assert "**worse**" in rows["| uaac | its choice `raw_layer`"]
+
+
 def test_the_tuned_suite_runs_each_method_at_the_choice_the_records_give(tmp_path):
     tuning, suites, records = benchmark("tuning"), benchmark("suites"), benchmark("records")
     _, frames, games, methods = suites.SUITES["paper_tuning"]
@@ -630,3 +672,31 @@ def test_the_tuned_suite_runs_each_method_at_the_choice_the_records_give(tmp_pat
             dict(run.overrides).get("grid_coding", "scale")
             == suites.CONDITIONINGS[choice]["grid_coding"]
         )
+
+
+def test_a_control_report_compares_task_by_task_and_never_averages_over_tasks(
+    tmp_path, monkeypatch
+):
+    report, records = benchmark("report"), benchmark("records")
+    monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)  # every interval is a point
+    games, frames = ["Pendulum-P-v1", "HalfCheetah-V-v5"], 1_000_000
+    scores = {
+        ("Pendulum-P-v1", "recurrent"): -400.0,
+        ("Pendulum-P-v1", "dcrl"): -200.0,
+        ("HalfCheetah-V-v5", "recurrent"): 1000.0,
+        ("HalfCheetah-V-v5", "dcrl"): 900.0,
+    }
+    for (game, method), value in scores.items():
+        for seed in (0, 1):
+            _write_summary(records.cell_dir(tmp_path, "control", game, method, frames, 3),
+                           seed, value, value)  # fmt: skip
+    cells = records.load_cells(tmp_path, "control", games, ["recurrent", "dcrl"], frames, 3)
+    text = report.tables("control", games, ["recurrent", "dcrl"], cells, frames, 3)
+    assert "games all ran" not in text and "first reaches" not in text  # no mean, no threshold
+    assert "IQM" not in text
+    assert "| `recurrent` | Pendulum-P-v1 | 2 | +200.000 [+200.000, +200.000] | 1.000" in text
+    assert "| `recurrent` | HalfCheetah-V-v5 | 2 | -100.000 [-100.000, -100.000] | 0.000" in text
+    # over the tasks only the scale-free probability: one task won, one lost
+    assert "| `recurrent` | **every task** | 2 x 2 | - | 0.500 [0.500, 0.500] |" in text
+    # MiniGrid's returns share a scale: the means and the threshold stay
+    assert report.one_scale(["MiniGrid-DoorKey-5x5-v0"]) and not report.one_scale(games)
