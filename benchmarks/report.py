@@ -4,7 +4,9 @@
 builds the markdown tables (:func:`tables`: per game and averaged, the final training and eval
 returns, the learning speed, frames to 0.8, frames/s, the paired differences of
 :func:`versus`) and draws the curves (:func:`plot_curves`); :func:`update_doc` puts the tables
-between a doc's markers. Nothing here trains.
+between a doc's markers. Games whose returns have scales of their own (continuous control,
+:func:`one_scale`) get no average, threshold, IQM or profile over games, and :func:`per_task`
+in place of :func:`versus`. Nothing here trains.
 """
 
 from __future__ import annotations

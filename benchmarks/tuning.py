@@ -21,7 +21,7 @@ A method is chosen for only when each of its conditionings has every run (games 
 Then the confirmation on the games the choice was not made on (:func:`confirm`, between the
 ``<!-- suite:tuning_confirm -->`` markers): on ``paper_27``'s games outside the tuning's, each
 changed method at its choice (``paper_27_tuned``) against itself at the default
-(``paper_27``), and DCRL against each baseline at the default and at the baseline's choice.
+(``paper_27``), and DCRL against each baseline, both at the default and both at their choices.
 Reads runs only; trains nothing.
 """
 
@@ -32,7 +32,7 @@ import statistics
 from pathlib import Path
 
 from records import load_cells, restore
-from report import Cells, compare, split_doc
+from report import Cells, common_seeds, compare, split_doc
 from suites import (
     CONDITIONINGS,
     DEFAULT_VIEW,
@@ -183,25 +183,31 @@ def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
     ``default``: cells of every method at the default conditioning (``paper_27``); ``tuned``:
     cells of every method at its :data:`suites.TUNED` choice (``paper_27_tuned``). First, each
     method whose choice is not the default against itself at the default; then DCRL against
-    each baseline, every method at the default and then each at its choice. Each over the
-    seeds both sides finished on every game, rliable's paired differences.
+    each baseline, both at the default and then both at their choices. Every row reads the
+    same seeds: those every cell of both settings finished on every game (so that a partial
+    ``paper_27_tuned`` compares the two settings like for like). rliable's paired differences.
     """
     cells = {
         **{(g, f"{m}@default"): default[g, m] for g in games for m in PAPER_27_METHODS},
         **{(g, f"{m}@choice"): tuned[g, m] for g in games for m in PAPER_27_METHODS},
     }
+    seeds = set(common_seeds(cells, games, sorted({m for _, m in cells})))
+    cells = {key: [r for r in runs if r.seed in seeds] for key, runs in cells.items()}
 
-    def row(a: str, b: str) -> tuple[str, dict] | None:
+    def text(estimate, sign: bool = True) -> str:
+        return estimate.text(3, sign) if estimate else "-"
+
+    def row(a: str, b: str) -> str | None:
         found = compare(cells, games, a, b, AT_DEFAULT, frames)
         if found["seeds"] < 2:
             return None
         within, across = found["differences"]["training return"]
         speed = found["differences"]["learning speed"][1]
         return (
-            f"{found['seeds']} x {found['games']} | {within.text()} | {across.text()} | "
-            f"**{across.verdict}** | {found['improvement'].text(3, False)} | "
-            f"{speed.text() if speed else '-'} |"
-        ), found
+            f"{found['seeds']} x {found['games']} | {text(within)} | {text(across)} | "
+            f"**{across.verdict if across else '-'}** | "
+            f"{text(found['improvement'], sign=False)} | {text(speed)} |"
+        )
 
     head = (
         "| seeds x games | training return difference, runs within games | the same, games "
@@ -217,11 +223,11 @@ def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
     ]
     for m in PAPER_27_METHODS:
         if TUNED[m] != DEFAULT and (found := row(f"{m}@choice", f"{m}@default")):
-            lines.append(f"| {m} (`{TUNED[m]}`) | {found[0]}")
+            lines.append(f"| {m} (`{TUNED[m]}`) | {found}")
     lines += [
         "",
-        f"**`{TARGET}` (at `{TUNED[TARGET]}`) minus each baseline on the same {len(games)} "
-        "games: every method at the default, then each baseline at its choice**",
+        f"**`{TARGET}` minus each baseline on the same {len(games)} games: both at the default, "
+        "then both at their choices**",
         "",
         "| baseline | setting | " + head[2:],
         "|---" * 8 + "|",
@@ -229,20 +235,26 @@ def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
     for m in PAPER_27_METHODS:
         if m == TARGET:
             continue
-        for label, side in (("default", "@default"), (f"its choice `{TUNED[m]}`", "@choice")):
-            if found := row(f"{TARGET}@default", f"{m}{side}"):
-                lines.append(f"| {m} | {label} | {found[0]}")
+        for side in ("@default", "@choice"):
+            label = (
+                f"`{DEFAULT}`"
+                if side == "@default"
+                else f"`{TARGET}` at `{TUNED[TARGET]}`, {m} at `{TUNED[m]}`"
+            )
+            if found := row(f"{TARGET}{side}", f"{m}{side}"):
+                lines.append(f"| {m} | {label} | {found}")
     return "\n".join(lines) + "\n"
 
 
-def confirm_cells(out: Path, records: Path | None) -> tuple[Cells, Cells, int]:
-    """The cells :func:`confirm` reads (at the default, at the choice) and their frames."""
+def confirm_cells(out: Path, records: Path | None, seeds=None) -> tuple[Cells, Cells, int]:
+    """The cells :func:`confirm` reads (at the default, at the choice), of ``seeds`` only if
+    given, and their frames."""
     found = []
     for suite in (AT_DEFAULT, CONFIRM):
         _, frames, games, methods = SUITES[suite]
         if records:
             restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
-        found.append(load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW))
+        found.append(load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW, seeds))
     return found[0], found[1], frames
 
 
@@ -264,7 +276,7 @@ def main() -> None:
     text = report(cells, TUNING_GAMES, seeds, frames)
     print(text)
     records = Path(args.records) if args.records else None
-    default, tuned, confirm_frames = confirm_cells(out, records)
+    default, tuned, confirm_frames = confirm_cells(out, records, seeds)
     confirmed = confirm(default, tuned, held_out(), confirm_frames)
     print(confirmed)
     if args.doc:

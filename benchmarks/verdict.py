@@ -6,7 +6,8 @@ For each suite of :data:`VERDICT` and each baseline in it, over the (game, seed)
 finished (the seeds both finished on every game): the mean difference DCRL minus the baseline
 in final training return with rliable's 95 % interval, games and runs resampled (better or
 worse where it excludes 0, else level), the same with runs resampled within games only, the
-probability of improvement ``P(DCRL > baseline)`` and the difference in learning speed. Writes
+probability of improvement ``P(DCRL > baseline)`` and the difference in learning speed. A
+tuned suite is judged on the games its tuning did not choose on (:data:`LEFT_OUT`). Writes
 the table between ``<!-- verdict -->`` markers of ``--doc`` and the figure of every suite's
 ``P(DCRL > baseline)`` next to it (``results/overview.png``). Reads the committed records
 only; trains nothing.
@@ -24,8 +25,8 @@ from suites import DEFAULT_VIEW, SUITES, TUNING_GAMES
 #: suite -> how the verdict table names it: the suites whose comparison a reader decides on
 VERDICT = {
     "paper_27": "MiniGrid, paper's A2C protocol, 27 games",
-    "paper_27_tuned": "the same, each method at its own conditioning, the 24 games it was "
-    "not chosen on",
+    "paper_27_tuned": "MiniGrid, paper's A2C protocol, each method at its own conditioning, "
+    "paper_27's games it was not chosen on",
     "paper_a2c": "MiniGrid, paper's A2C protocol, 8 games",
     "a2c": "MiniGrid, A2C, heading observed, 8 games",
     "paper_ppo": "MiniGrid, PPO 5e5 frames, 4 games",
@@ -93,6 +94,7 @@ def cost(out: Path, suites=VERDICT) -> str:
     ]
     for suite in suites:
         _, frames, games, methods = SUITES[suite]
+        games = [g for g in games if g not in LEFT_OUT.get(suite, ())]
         cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
         medians = {}
         for m in COST_METHODS:

@@ -631,6 +631,8 @@ def test_the_confirmation_compares_each_choice_with_the_default_on_held_out_game
                 cell = records.cell_dir(tmp_path, suite, game, method, 100_000, 3)
                 for seed in (0, 1):
                     _write_summary(cell, seed, value, value)
+                if suite == "paper_27":  # a seed the tuned suite has not run: never read
+                    _write_summary(cell, 2, -1.0, -1.0)
     default, tuned, frames = tuning.confirm_cells(tmp_path, None)
     text = tuning.confirm(default, tuned, games, frames)
     rows = {
@@ -645,12 +647,33 @@ def test_the_confirmation_compares_each_choice_with_the_default_on_held_out_game
         for line in rows.values()
     )
     assert "| dcrl (" not in text.split("minus each baseline")[0]  # DCRL is not changed
-    assert rows["| recurrent | default"].startswith("| recurrent | default | 2 x 2 | +0.400")
-    assert rows["| recurrent | its choice `scale_none`"].startswith(
-        "| recurrent | its choice `scale_none` | 2 x 2 | +0.100 [+0.100, +0.100]"
+    assert rows["| recurrent | `scale_layer`"].startswith(
+        "| recurrent | `scale_layer` | 2 x 2 | +0.400 [+0.400, +0.400]"
     )
-    assert "| uaac | its choice `raw_layer` | 2 x 2 | -0.100 [-0.100, -0.100] |" in text
-    assert "**worse**" in rows["| uaac | its choice `raw_layer`"]
+    choice = "| recurrent | `dcrl` at `scale_layer`, recurrent at `scale_none`"
+    assert rows[choice].startswith(choice + " | 2 x 2 | +0.100 [+0.100, +0.100]")
+    uaac = "| uaac | `dcrl` at `scale_layer`, uaac at `raw_layer`"
+    assert rows[uaac].startswith(uaac + " | 2 x 2 | -0.100 [-0.100, -0.100] |")
+    assert "**worse**" in rows[uaac]
+
+
+def test_the_verdict_judges_a_tuned_suite_on_the_games_it_was_not_tuned_on(tmp_path):
+    verdict, suites, records = benchmark("verdict"), benchmark("suites"), benchmark("records")
+    _, frames, games, methods = suites.SUITES["paper_27_tuned"]
+    for game in games:
+        # on the tuning games DCRL would trail by 0.5; on the others it leads by 0.1
+        lead = -0.5 if game in suites.TUNING_GAMES else 0.1
+        for method in methods:
+            cell = records.cell_dir(tmp_path, "paper_27_tuned", game, method, frames, 3)
+            for seed in (0, 1):
+                if not (cell / f"seed{seed}").exists():  # DCRL's cells are paper_27's
+                    value = 0.5 + lead if method == "dcrl" else 0.5
+                    _write_summary(cell, seed, value, value)
+    found = verdict.rows(tmp_path, None, ["paper_27_tuned"])
+    assert [r["baseline"] for r in found] == ["recurrent", "aac", "uaac"]
+    assert all(r["games"] == len(games) - len(suites.TUNING_GAMES) == 24 for r in found)
+    within = found[0]["differences"]["training return"][0]
+    assert abs(within.value - 0.1) < 1e-9
 
 
 def test_the_tuned_suite_runs_each_method_at_the_choice_the_records_give(tmp_path):
