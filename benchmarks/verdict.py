@@ -92,9 +92,10 @@ def cost(out: Path, suites=VERDICT) -> str:
         "| suite | " + " | ".join(COST_METHODS) + " | DCRL / recurrent |",
         "|---" * (len(COST_METHODS) + 2) + "|",
     ]
-    for suite in suites:
+    # a tuned suite's DCRL runs are another suite's, trained on another day: its frames/s
+    # would compare across sessions (the machine's speed drifts about 2x between days)
+    for suite in (s for s in suites if s not in LEFT_OUT):
         _, frames, games, methods = SUITES[suite]
-        games = [g for g in games if g not in LEFT_OUT.get(suite, ())]
         cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
         medians = {}
         for m in COST_METHODS:
