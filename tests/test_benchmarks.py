@@ -657,8 +657,11 @@ def test_the_confirmation_compares_each_choice_with_the_default_on_held_out_game
     assert "**worse**" in rows[uaac]
 
 
-def test_the_verdict_judges_a_tuned_suite_on_the_games_it_was_not_tuned_on(tmp_path):
+def test_the_verdict_judges_a_tuned_suite_on_the_games_it_was_not_tuned_on(tmp_path, monkeypatch):
     verdict, suites, records = benchmark("verdict"), benchmark("suites"), benchmark("records")
+    monkeypatch.setattr(
+        benchmark("aggregate"), "REPS", 500
+    )  # the value is checked, not the interval
     _, frames, games, methods = suites.SUITES["paper_27_tuned"]
     for game in games:
         # on the tuning games DCRL would trail by 0.5; on the others it leads by 0.1
