@@ -178,7 +178,8 @@ def score_matrix(cells: Cells, games, method: str, seeds, value) -> np.ndarray:
     return np.array([[value(by_seed[g][s]) for g in games] for s in seeds], dtype=float)
 
 
-def _estimate(estimate: Estimate | None, sign: bool = True) -> str:
+def estimate_text(estimate: Estimate | None, sign: bool = True) -> str:
+    """An estimate as a table cell (``"+0.027 [-0.004, +0.074]"``), ``-`` where it is missing."""
     if estimate is None or math.isnan(estimate.value):
         return "-"
     return estimate.text(3, sign)
@@ -252,13 +253,14 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         within, across = found["differences"]["training return"]
         verdict = across.verdict if across is not None else "-"
         speed = found["differences"]["learning speed"]
-        rest = [_estimate(found["differences"][n][1]) for n in names[3:]]
+        rest = [estimate_text(found["differences"][n][1]) for n in names[3:]]
         lines.append(
             f"| `{other}` | {found['seeds']} x {found['games']} | "
-            f"{_estimate(found['improvement'], sign=False)} | {_estimate(within)} | "
-            f"{_estimate(across)} | {verdict} | "
-            f"{_estimate(found['differences']['eval return'][1])} | "
-            f"{_estimate(speed[0])} | {_estimate(speed[1])} |" + "".join(f" {r} |" for r in rest)
+            f"{estimate_text(found['improvement'], sign=False)} | {estimate_text(within)} | "
+            f"{estimate_text(across)} | {verdict} | "
+            f"{estimate_text(found['differences']['eval return'][1])} | "
+            f"{estimate_text(speed[0])} | {estimate_text(speed[1])} |"
+            + "".join(f" {r} |" for r in rest)
         )
     means = {
         (g, m): statistics.fmean(r.summary["train_return"] for r in cells[g, m])
@@ -303,14 +305,14 @@ def per_task(suite: str, games, target: str, methods, cells: Cells, frames: int)
             if found["seeds"] >= 2:
                 within = found["differences"]["training return"][0]
                 lines.append(
-                    f"| `{other}` | {game} | {found['seeds']} | {_estimate(within)} | "
-                    f"{_estimate(found['improvement'], sign=False)} |"
+                    f"| `{other}` | {game} | {found['seeds']} | {estimate_text(within)} | "
+                    f"{estimate_text(found['improvement'], sign=False)} |"
                 )
         found = compare(cells, games, target, other, suite, frames)
         if found["seeds"] >= 2:
             lines.append(
                 f"| `{other}` | **every task** | {found['seeds']} x {found['games']} | - | "
-                f"{_estimate(found['improvement'], sign=False)} |"
+                f"{estimate_text(found['improvement'], sign=False)} |"
             )
     return "\n".join(lines) + "\n"
 

@@ -32,7 +32,7 @@ import statistics
 from pathlib import Path
 
 from records import load_cells, restore
-from report import Cells, common_seeds, compare, split_doc
+from report import Cells, common_seeds, compare, estimate_text, split_doc
 from suites import (
     CONDITIONINGS,
     DEFAULT_VIEW,
@@ -194,9 +194,6 @@ def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
     seeds = set(common_seeds(cells, games, sorted({m for _, m in cells})))
     cells = {key: [r for r in runs if r.seed in seeds] for key, runs in cells.items()}
 
-    def text(estimate, sign: bool = True) -> str:
-        return estimate.text(3, sign) if estimate else "-"
-
     def row(a: str, b: str) -> str | None:
         found = compare(cells, games, a, b, AT_DEFAULT, frames)
         if found["seeds"] < 2:
@@ -204,9 +201,9 @@ def confirm(default: Cells, tuned: Cells, games, frames: int) -> str:
         within, across = found["differences"]["training return"]
         speed = found["differences"]["learning speed"][1]
         return (
-            f"{found['seeds']} x {found['games']} | {text(within)} | {text(across)} | "
-            f"**{across.verdict if across else '-'}** | "
-            f"{text(found['improvement'], sign=False)} | {text(speed)} |"
+            f"{found['seeds']} x {found['games']} | {estimate_text(within)} | "
+            f"{estimate_text(across)} | **{across.verdict if across else '-'}** | "
+            f"{estimate_text(found['improvement'], sign=False)} | {estimate_text(speed)} |"
         )
 
     head = (
