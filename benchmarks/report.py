@@ -30,11 +30,13 @@ from curves import (
     trailing_mean,
 )
 from records import RunRecord, load_cells
-from suites import MMER_WINDOW, TARGET, early_frames, home
+from suites import MMER_WINDOW, PAPER, TARGET, early_frames, home
 
 from torchrl_dcrl.envs.factory import control_task
 
 Cells = dict[tuple[str, str], list[RunRecord]]
+#: a difference below which :func:`carried_by` names no games (their shares of it say nothing)
+SMALL = 0.01
 
 
 def fmt(ms: tuple[float, float]) -> str:
@@ -163,6 +165,8 @@ def tables(suite: str, games, methods, cells: Cells, frames: int, view: int) -> 
         lines += ["", compared.rstrip("\n")]
     if scaled and (table := aggregate_table(suite, games, methods, cells, frames)):
         lines += ["", table.rstrip("\n")]
+    if scaled and (table := paper_table(suite, games, methods, cells, frames)):
+        lines += ["", table.rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
@@ -235,6 +239,7 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
     """
     others = [m for m in methods if m != target]
     names = list(metrics_of(suite, frames))
+    carriers = []
     lines = [
         f"### Suite `{suite}`: `{target}` against each baseline, paired over (game, seed): "
         "rliable's 95 % stratified-bootstrap intervals, the resampling unit named",
@@ -254,6 +259,7 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         verdict = across.verdict if across is not None else "-"
         speed = found["differences"]["learning speed"]
         rest = [estimate_text(found["differences"][n][1]) for n in names[3:]]
+        carriers.append(carried_by(cells, games, target, other))
         lines.append(
             f"| `{other}` | {found['seeds']} x {found['games']} | "
             f"{estimate_text(found['improvement'], sign=False)} | {estimate_text(within)} | "
@@ -280,6 +286,81 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         f"every method ran, ties with the best (within 0.01) in {tied}, and is below the best in "
         f"{len(common) - best - tied}.",
     ]
+    if len(games) > 2 and (said := [c for c in carriers if c]):
+        lines += ["", "What the games that add most carry of each difference in training "
+                  "return of 0.01 or more (each game adds its mean difference over the paired "
+                  "seeds / the games): " + "; ".join(said) + "."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def carried_by(cells: Cells, games, target: str, other: str, top: int = 2) -> str:
+    """How much of ``target`` minus ``other`` (training return, paired over the seeds both
+    finished on every game) its ``top`` largest game contributions carry, as a sentence part.
+
+    A game contributes its mean paired difference divided by the number of games, so the
+    contributions add up to the difference. Empty where no seeds pair or the difference is
+    under :data:`SMALL` (where a share of it says nothing).
+    """
+    seeds = common_seeds(cells, games, [target, other])
+    if not seeds:
+        return ""
+    x, y = (score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
+            for m in (target, other))  # fmt: skip
+    diff = x - y
+    parts = diff.mean(axis=0) / len(games)
+    total = float(parts.sum())
+    if np.isnan(total) or abs(total) < SMALL:
+        return ""
+    order = np.argsort(-np.sign(total) * parts)[:top]
+    named = ", ".join(f"{games[i].removeprefix('MiniGrid-')} {parts[i]:+.3f}" for i in order)
+    share = float(parts[order].sum()) / total
+    return f"of `{other}`'s {total:+.3f}, {named}: {share:.2f} of it"
+
+
+def paper_table(suite: str, games, methods, cells: Cells, frames: int) -> str:
+    """The paper's figures (:data:`suites.PAPER`) next to the suite's, and each margin of the
+    target over a baseline as a share of the paper's.
+
+    Ours: each method's mean over every run of every game (runs resampled within games), and
+    the target minus each baseline paired over (game, seed), games and runs resampled; over
+    the seeds every listed method finished on every game. Empty for a suite without paper
+    figures or with fewer than 2 such seeds.
+    """
+    if suite not in PAPER:
+        return ""
+    column, metric, numbers = PAPER[suite]
+    target = TARGET.get(suite, "dcrl")
+    present = [m for m in methods if m in numbers]
+    seeds = common_seeds(cells, games, present)
+    if target not in present or len(present) < 2 or len(seeds) < 2:
+        return ""
+    value = metrics_of(suite, frames)[metric]
+    scores = {m: score_matrix(cells, games, m, seeds, value) for m in present}
+    if any(np.isnan(x).any() for x in scores.values()):
+        return ""
+    means = aggregates(scores)
+    lines = [
+        f"### Suite `{suite}`: against the paper's {column} column ({metric}): the paper's mean "
+        f"+- std over its games and 5 seeds; ours the mean over every run ({len(seeds)} seeds x "
+        f"{len(games)} games, runs resampled within games) and `{target}` minus each method "
+        "paired over (game, seed), games and runs resampled",
+        "",
+        f"| method | paper | here | `{target}` minus it, paper | `{target}` minus it, here | "
+        "ours as a share of the paper's |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m in present:
+        mean, std = numbers[m]
+        here = means[m]["mean"].text(2, False)
+        if m == target:
+            lines.append(f"| {m} | {mean:.2f} +- {std:.2f} | **{here}** | | | |")
+            continue
+        margin = numbers[target][0] - mean
+        across = paired_difference(scores[target], scores[m])[1]
+        lines.append(
+            f"| {m} | {mean:.2f} +- {std:.2f} | {here} | {margin:+.2f} | "
+            f"{estimate_text(across)} | {across.value / margin:.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

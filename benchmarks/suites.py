@@ -144,6 +144,31 @@ CONTROL_FRAMES = 1_000_000
 #: POPGym's MMER (max-mean episodic reward): the mean episodic return over each window of this many
 #: frames, maximized over training; 65,536 is the train batch of POPGym's PPO, its "epoch"
 MMER_WINDOW = 65_536
+#: the paper's figures a suite answers (../shared/DCRL.md, the rebuttal table: the mean return
+#: over its MiniGrid games, 5 seeds, mean +- std over seeds): suite -> (the paper's column, the
+#: metric of :func:`report.metrics_of` that answers it, {method: (mean, std)})
+PAPER = {
+    "paper_27": (
+        "A2C 1e5",
+        "training return",
+        {
+            "recurrent": (0.32, 0.13),
+            "aac": (0.26, 0.10),
+            "uaac": (0.31, 0.08),
+            "dcrl": (0.63, 0.07),
+        },
+    ),
+    "paper_ppo": (
+        "PPO 1e5",
+        "return at 100,000 frames",
+        {
+            "recurrent": (0.26, 0.07),
+            "aac": (0.27, 0.08),
+            "uaac": (0.28, 0.10),
+            "dcrl": (0.47, 0.08),
+        },
+    ),
+}
 #: suites whose runs are also read at an earlier frame count: the paper's PPO table has a
 #: 1e5-frame column beside its 1e6 one, answered here from the same 5e5-frame runs
 EARLY = {"paper_ppo": 100_000, "ppo": 100_000}

@@ -726,3 +726,55 @@ def test_a_control_report_compares_task_by_task_and_never_averages_over_tasks(
     assert "| `recurrent` | **every task** | 2 x 2 | - | 0.500 [0.500, 0.500] |" in text
     # MiniGrid's returns share a scale: the means and the threshold stay
     assert report.one_scale(["MiniGrid-DoorKey-5x5-v0"]) and not report.one_scale(games)
+
+
+def test_the_games_that_add_most_carry_their_share_of_the_difference(tmp_path, monkeypatch):
+    report, records = benchmark("report"), benchmark("records")
+    games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0", "MiniGrid-Empty-5x5-v0"]
+    scores = {  # (game, method): {seed: training return}
+        (games[0], "dcrl"): {0: 0.9, 1: 0.7},
+        (games[0], "uaac"): {0: 0.3, 1: 0.1},  # adds (0.6 + 0.6) / 2 / 3 = 0.2
+        (games[1], "dcrl"): {0: 0.5, 1: 0.5, 2: 0.9},
+        (games[1], "uaac"): {0: 0.2, 1: 0.4},  # adds 0.2 / 3; seed 2 is unpaired
+        (games[2], "dcrl"): {0: 0.0, 1: 0.0},
+        (games[2], "uaac"): {0: 0.1, 1: 0.1},  # takes 0.1 / 3
+    }
+    for (game, method), seeds in scores.items():
+        for seed, value in seeds.items():
+            _write_summary(tmp_path / "a2c" / game / method, seed, value, value)
+    cells = records.load_cells(tmp_path, "a2c", games, ["uaac", "dcrl"], 100_000, 3)
+    total = 0.2 + 0.2 / 3 - 0.1 / 3  # the mean paired difference, 0.2333
+    text = report.carried_by(cells, games, "dcrl", "uaac")
+    assert text == (
+        f"of `uaac`'s {total:+.3f}, DoorKey-5x5-v0 +0.200, LavaGapS5-v0 +0.067: "
+        f"{(0.2 + 0.2 / 3) / total:.2f} of it"
+    )
+    # a lead of the baseline: its largest contributions are the most negative ones
+    assert report.carried_by(cells, games, "uaac", "dcrl", top=1).startswith(
+        f"of `dcrl`'s {-total:+.3f}, DoorKey-5x5-v0 -0.200: "
+    )
+    monkeypatch.setattr(report, "SMALL", 0.3)  # a difference under it: no games named
+    assert report.carried_by(cells, games, "dcrl", "uaac") == ""
+
+
+def test_the_paper_table_gives_each_margin_as_a_share_of_the_papers(tmp_path, monkeypatch):
+    report, records = benchmark("report"), benchmark("records")
+    monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)
+    paper = {"recurrent": (0.30, 0.1), "dcrl": (0.70, 0.1)}  # the paper's margin: 0.40
+    monkeypatch.setitem(report.PAPER, "a2c", ("A2C 1e5", "training return", paper))
+    games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"]
+    scores = {("dcrl", games[0]): 0.9, ("dcrl", games[1]): 0.5,
+              ("recurrent", games[0]): 0.7, ("recurrent", games[1]): 0.5}  # fmt: skip
+    for (method, game), value in scores.items():
+        for seed in (0, 1):  # both seeds alike: every interval of runs within games is a point
+            _write_summary(tmp_path / "a2c" / game / method, seed, value, value)
+    methods = ["recurrent", "aac", "dcrl"]  # aac has no paper figure here: left out
+    cells = records.load_cells(tmp_path, "a2c", games, methods, 100_000, 3)
+    text = report.paper_table("a2c", games, methods, cells, 100_000)
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "---" not in line]
+    assert [r.split(" | ")[0] for r in rows[1:]] == ["| recurrent", "| dcrl"]
+    # ours: recurrent's mean 0.60, dcrl's 0.70, the difference 0.10, a quarter of the paper's
+    assert rows[1].startswith("| recurrent | 0.30 +- 0.10 | 0.60 [0.60, 0.60] | +0.40 | +0.100 [")
+    assert rows[1].endswith(" | 0.25 |")
+    assert rows[2] == "| dcrl | 0.70 +- 0.10 | **0.70 [0.70, 0.70]** | | | |"
+    assert report.paper_table("popgym", games, methods, cells, 100_000) == ""  # no figures
