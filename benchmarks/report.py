@@ -235,7 +235,7 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
     curve) and, for an :data:`suites.EARLY` suite, the return at its earlier frame count, each
     with games and runs resampled. The last line counts the games (those every method ran)
     where ``target``'s mean training return is the highest, within 0.01 of the highest (a
-    tie), or lower.
+    tie), or lower; then the games that carry each difference (:func:`carried_by`).
     """
     others = [m for m in methods if m != target]
     names = list(metrics_of(suite, frames))
@@ -287,52 +287,62 @@ def versus(suite: str, games, target: str, methods, cells: Cells, frames: int) -
         f"{len(common) - best - tied}.",
     ]
     if len(games) > 2 and (said := [c for c in carriers if c]):
-        lines += ["", "What the games that add most carry of each difference in training "
-                  "return of 0.01 or more (each game adds its mean difference over the paired "
-                  "seeds / the games): " + "; ".join(said) + "."]  # fmt: skip
+        lines += ["", f"Where each difference in final training return of {SMALL} or more "
+                  "comes from (a game adds its mean paired difference divided by the number of "
+                  "games; named, the two that add most): " + "; ".join(said) + "."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
 def carried_by(cells: Cells, games, target: str, other: str, top: int = 2) -> str:
-    """How much of ``target`` minus ``other`` (training return, paired over the seeds both
-    finished on every game) its ``top`` largest game contributions carry, as a sentence part.
+    """Which games carry ``target`` minus ``other`` (the final training return, paired over
+    the seeds both finished on every game), as a sentence part.
 
     A game contributes its mean paired difference divided by the number of games, so the
-    contributions add up to the difference. Empty where no seeds pair or the difference is
-    under :data:`SMALL` (where a share of it says nothing).
+    contributions add up to the difference. Named: the ``top`` largest contributions in the
+    difference's direction (ties in the order of ``games``), with the share of the difference
+    they add (above 1 where the other games pull the other way). Empty where no seeds pair,
+    a value is missing (NaN) or the difference is under :data:`SMALL` (where a share of it
+    says nothing).
     """
     seeds = common_seeds(cells, games, [target, other])
     if not seeds:
         return ""
     x, y = (score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
             for m in (target, other))  # fmt: skip
-    diff = x - y
-    parts = diff.mean(axis=0) / len(games)
+    parts = (x - y).mean(axis=0) / len(games)
     total = float(parts.sum())
     if np.isnan(total) or abs(total) < SMALL:
         return ""
-    order = np.argsort(-np.sign(total) * parts)[:top]
-    named = ", ".join(f"{games[i].removeprefix('MiniGrid-')} {parts[i]:+.3f}" for i in order)
+    sign = np.sign(total)
+    order = [i for i in np.argsort(-sign * parts, kind="stable")[:top] if np.sign(parts[i]) == sign]
+    named = " and ".join(f"{games[i].removeprefix('MiniGrid-')} {parts[i]:+.3f}" for i in order)
     share = float(parts[order].sum()) / total
-    return f"of `{other}`'s {total:+.3f}, {named}: {share:.2f} of it"
+    rest, others = total - float(parts[order].sum()), len(games) - len(order)
+    return (
+        f"`{target}` minus `{other}` {total:+.3f} over {len(games)} games: {named} add "
+        f"{share:.2f} of it (the other {others} game{'s' * (others != 1)} {rest:+.3f})"
+    )
 
 
 def paper_table(suite: str, games, methods, cells: Cells, frames: int) -> str:
     """The paper's figures (:data:`suites.PAPER`) next to the suite's, and each margin of the
     target over a baseline as a share of the paper's.
 
-    Ours: each method's mean over every run of every game (runs resampled within games), and
-    the target minus each baseline paired over (game, seed), games and runs resampled; over
-    the seeds every listed method finished on every game. Empty for a suite without paper
-    figures or with fewer than 2 such seeds.
+    Over the seeds every method with a paper figure finished on every game: each method's
+    mean over those runs (runs resampled within games), and the target minus each baseline
+    paired over (game, seed), games and runs resampled, whose interval the share's is (the
+    paper's margin is a constant). Empty for a suite without paper figures, for runs read at
+    another frame count than the paper's column, or with fewer than 2 such seeds or a
+    missing value.
     """
     if suite not in PAPER:
         return ""
-    column, metric, numbers = PAPER[suite]
+    column, metric, at, numbers = PAPER[suite]
     target = TARGET.get(suite, "dcrl")
     present = [m for m in methods if m in numbers]
     seeds = common_seeds(cells, games, present)
-    if target not in present or len(present) < 2 or len(seeds) < 2:
+    read_at = frames if metric == "training return" else early_frames(suite, frames)
+    if read_at != at or target not in present or len(present) < 2 or len(seeds) < 2:
         return ""
     value = metrics_of(suite, frames)[metric]
     scores = {m: score_matrix(cells, games, m, seeds, value) for m in present}
@@ -341,9 +351,10 @@ def paper_table(suite: str, games, methods, cells: Cells, frames: int) -> str:
     means = aggregates(scores)
     lines = [
         f"### Suite `{suite}`: against the paper's {column} column ({metric}): the paper's mean "
-        f"+- std over its games and 5 seeds; ours the mean over every run ({len(seeds)} seeds x "
-        f"{len(games)} games, runs resampled within games) and `{target}` minus each method "
-        "paired over (game, seed), games and runs resampled",
+        f"+- std over its games and 5 seeds; ours over the {len(seeds)} seeds every method here "
+        f"finished on every game ({len(seeds)} x {len(games)} runs each): the mean (runs "
+        f"resampled within games) and `{target}` minus each method paired over (game, seed), "
+        "games and runs resampled",
         "",
         f"| method | paper | here | `{target}` minus it, paper | `{target}` minus it, here | "
         "ours as a share of the paper's |",
@@ -357,9 +368,13 @@ def paper_table(suite: str, games, methods, cells: Cells, frames: int) -> str:
             continue
         margin = numbers[target][0] - mean
         across = paired_difference(scores[target], scores[m])[1]
+        share = "-"
+        if abs(margin) >= 0.005:
+            bounds = sorted((across.low / margin, across.high / margin))
+            share = Estimate(across.value / margin, *bounds, across.unit).text(2, False)
         lines.append(
             f"| {m} | {mean:.2f} +- {std:.2f} | {here} | {margin:+.2f} | "
-            f"{estimate_text(across)} | {across.value / margin:.2f} |"
+            f"{estimate_text(across)} | {share} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -146,11 +146,13 @@ CONTROL_FRAMES = 1_000_000
 MMER_WINDOW = 65_536
 #: the paper's figures a suite answers (../shared/DCRL.md, the rebuttal table: the mean return
 #: over its MiniGrid games, 5 seeds, mean +- std over seeds): suite -> (the paper's column, the
-#: metric of :func:`report.metrics_of` that answers it, {method: (mean, std)})
+#: metric of :func:`report.metrics_of` that answers it, the frames it is read at, {method:
+#: (mean, std)})
 PAPER = {
     "paper_27": (
         "A2C 1e5",
         "training return",
+        100_000,
         {
             "recurrent": (0.32, 0.13),
             "aac": (0.26, 0.10),
@@ -161,6 +163,7 @@ PAPER = {
     "paper_ppo": (
         "PPO 1e5",
         "return at 100,000 frames",
+        100_000,
         {
             "recurrent": (0.26, 0.07),
             "aac": (0.27, 0.08),

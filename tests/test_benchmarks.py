@@ -737,22 +737,25 @@ def test_the_games_that_add_most_carry_their_share_of_the_difference(tmp_path, m
         (games[1], "dcrl"): {0: 0.5, 1: 0.5, 2: 0.9},
         (games[1], "uaac"): {0: 0.2, 1: 0.4},  # adds 0.2 / 3; seed 2 is unpaired
         (games[2], "dcrl"): {0: 0.0, 1: 0.0},
-        (games[2], "uaac"): {0: 0.1, 1: 0.1},  # takes 0.1 / 3
+        (games[2], "uaac"): {0: 0.3, 1: 0.3},  # takes 0.1, more than LavaGap adds
     }
     for (game, method), seeds in scores.items():
-        for seed, value in seeds.items():
-            _write_summary(tmp_path / "a2c" / game / method, seed, value, value)
+        for seed, value in seeds.items():  # the eval return differs: only training counts
+            _write_summary(tmp_path / "a2c" / game / method, seed, value, 1 - value)
     cells = records.load_cells(tmp_path, "a2c", games, ["uaac", "dcrl"], 100_000, 3)
-    total = 0.2 + 0.2 / 3 - 0.1 / 3  # the mean paired difference, 0.2333
+    total = 0.2 + 0.2 / 3 - 0.1  # the mean paired difference, 0.1667
     text = report.carried_by(cells, games, "dcrl", "uaac")
-    assert text == (
-        f"of `uaac`'s {total:+.3f}, DoorKey-5x5-v0 +0.200, LavaGapS5-v0 +0.067: "
-        f"{(0.2 + 0.2 / 3) / total:.2f} of it"
+    assert text == (  # the two largest in the difference's direction, not by size
+        f"`dcrl` minus `uaac` {total:+.3f} over 3 games: DoorKey-5x5-v0 +0.200 and "
+        f"LavaGapS5-v0 +0.067 add {(0.2 + 0.2 / 3) / total:.2f} of it (the other 1 game -0.100)"
     )
-    # a lead of the baseline: its largest contributions are the most negative ones
-    assert report.carried_by(cells, games, "uaac", "dcrl", top=1).startswith(
-        f"of `dcrl`'s {-total:+.3f}, DoorKey-5x5-v0 -0.200: "
+    # a lead of the baseline: the most negative contributions, the share still positive
+    assert report.carried_by(cells, games, "uaac", "dcrl", top=1) == (
+        f"`uaac` minus `dcrl` {-total:+.3f} over 3 games: DoorKey-5x5-v0 -0.200 add "
+        f"{0.2 / total:.2f} of it (the other 2 games +0.033)"
     )
+    # only games that add in the difference's direction are named, however many are asked for
+    assert "Empty-5x5" not in report.carried_by(cells, games, "dcrl", "uaac", top=3)
     monkeypatch.setattr(report, "SMALL", 0.3)  # a difference under it: no games named
     assert report.carried_by(cells, games, "dcrl", "uaac") == ""
 
@@ -761,20 +764,52 @@ def test_the_paper_table_gives_each_margin_as_a_share_of_the_papers(tmp_path, mo
     report, records = benchmark("report"), benchmark("records")
     monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)
     paper = {"recurrent": (0.30, 0.1), "dcrl": (0.70, 0.1)}  # the paper's margin: 0.40
-    monkeypatch.setitem(report.PAPER, "a2c", ("A2C 1e5", "training return", paper))
+    monkeypatch.setitem(report.PAPER, "a2c", ("A2C 1e5", "training return", 100_000, paper))
     games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0"]
-    scores = {("dcrl", games[0]): 0.9, ("dcrl", games[1]): 0.5,
-              ("recurrent", games[0]): 0.7, ("recurrent", games[1]): 0.5}  # fmt: skip
+    scores = {  # (method, game): the training return of seeds 0-1, alike (eval: 1 - it)
+        ("dcrl", games[0]): 0.9, ("dcrl", games[1]): 0.5,
+        ("recurrent", games[0]): 0.7, ("recurrent", games[1]): 0.3,
+    }  # fmt: skip
     for (method, game), value in scores.items():
         for seed in (0, 1):  # both seeds alike: every interval of runs within games is a point
-            _write_summary(tmp_path / "a2c" / game / method, seed, value, value)
+            _write_summary(tmp_path / "a2c" / game / method, seed, value, 1 - value)
     methods = ["recurrent", "aac", "dcrl"]  # aac has no paper figure here: left out
     cells = records.load_cells(tmp_path, "a2c", games, methods, 100_000, 3)
     text = report.paper_table("a2c", games, methods, cells, 100_000)
     rows = [line for line in text.splitlines() if line.startswith("| ") and "---" not in line]
     assert [r.split(" | ")[0] for r in rows[1:]] == ["| recurrent", "| dcrl"]
-    # ours: recurrent's mean 0.60, dcrl's 0.70, the difference 0.10, a quarter of the paper's
-    assert rows[1].startswith("| recurrent | 0.30 +- 0.10 | 0.60 [0.60, 0.60] | +0.40 | +0.100 [")
-    assert rows[1].endswith(" | 0.25 |")
+    # ours: recurrent's mean 0.50, dcrl's 0.70; the difference 0.20 on both games, so with the
+    # games resampled too its interval is a point: half the paper's margin
+    assert rows[1] == (
+        "| recurrent | 0.30 +- 0.10 | 0.50 [0.50, 0.50] | +0.40 | +0.200 [+0.200, +0.200] | "
+        "0.50 [0.50, 0.50] |"
+    )
     assert rows[2] == "| dcrl | 0.70 +- 0.10 | **0.70 [0.70, 0.70]** | | | |"
     assert report.paper_table("popgym", games, methods, cells, 100_000) == ""  # no figures
+    # runs of another budget do not answer the paper's 1e5 column
+    assert report.paper_table("a2c", games, methods, cells, 50_000) == ""
+
+
+def test_the_paper_table_shares_interval_is_the_differences_over_the_margin(tmp_path, monkeypatch):
+    report, records = benchmark("report"), benchmark("records")
+    monkeypatch.setattr(benchmark("aggregate"), "REPS", 500)
+    paper = {"recurrent": (0.30, 0.1), "dcrl": (0.70, 0.1)}
+    monkeypatch.setitem(report.PAPER, "a2c", ("A2C 1e5", "training return", 100_000, paper))
+    games = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-LavaGapS5-v0", "MiniGrid-Empty-5x5-v0"]
+    # uneven returns: the mean (not the IQM) of recurrent's 6 runs is 0.4
+    scores = {"recurrent": [0.0, 0.2, 1.0], "dcrl": [0.4, 0.2, 1.0]}
+    for method, values in scores.items():
+        for game, value in zip(games, values, strict=True):
+            for seed in (0, 1):
+                _write_summary(tmp_path / "a2c" / game / method, seed, value, value)
+    cells = records.load_cells(tmp_path, "a2c", games, ["recurrent", "dcrl"], 100_000, 3)
+    text = report.paper_table("a2c", games, ["recurrent", "dcrl"], cells, 100_000)
+    row = next(line for line in text.splitlines() if line.startswith("| recurrent"))
+    cells_ = row.split(" | ")
+    assert cells_[2] == "0.40 [0.40, 0.40]"  # the IQM of {0, 0, .2, .2, 1, 1} would be 0.2
+    value, bounds = cells_[4].split(" [")
+    low, high = (float(b) for b in bounds.rstrip("]").split(", "))
+    assert float(value) == pytest.approx(0.4 / 3, abs=1e-3)
+    assert low < high  # games resampled: one game of three carries the difference
+    share = cells_[5].rstrip(" |")
+    assert share == f"{float(value) / 0.4:.2f} [{low / 0.4:.2f}, {high / 0.4:.2f}]"
