@@ -813,3 +813,30 @@ def test_the_paper_table_shares_interval_is_the_differences_over_the_margin(tmp_
     assert low < high  # games resampled: one game of three carries the difference
     share = cells_[5].rstrip(" |")
     assert share == f"{float(value) / 0.4:.2f} [{low / 0.4:.2f}, {high / 0.4:.2f}]"
+
+
+def test_the_reward_scale_run_scales_the_reward_of_the_runs_envs_alone(tmp_path, monkeypatch):
+    from torchrl.envs import RewardScaling
+
+    from torchrl_dcrl.envs.control import initial_statistics
+    from torchrl_dcrl.training import loop
+    from torchrl_dcrl.training.defaults import control_defaults
+
+    kwargs = {"gamma": 0.99, "seed": 3}
+    measured = initial_statistics("Pendulum-P-v1", **kwargs)
+    # the script's one change, where the loop measures a run's normalization
+    monkeypatch.setattr(
+        loop, "initial_statistics", benchmark("reward_scale").scaled_statistics(0.1)
+    )
+    config = TrainConfig(
+        **control_defaults(), env="Pendulum-P-v1", seed=3, log_dir=str(tmp_path / "run")
+    )
+    run = loop.setup(config)
+    scaled = run.env_statistics
+    assert scaled["reward"] == pytest.approx(0.1 * measured.reward_scale)
+    assert scaled["observation"] == measured.to_dict()["observation"]
+    assert scaled["state"] == measured.to_dict()["state"]
+    env = run.make_env(num_envs=2, seed=0)  # the training envs divide by the scaled spread
+    (scaling,) = [t for t in env.transform if isinstance(t, RewardScaling)]
+    assert scaling.scale.item() == pytest.approx(0.1 * measured.reward_scale)
+    env.close()
