@@ -60,6 +60,15 @@ def cell(runs: list[Path], after: float, upto: float) -> dict[str, float]:
     return out
 
 
+#: suite prefixes a row drops; a control task keeps its whole id (HalfCheetah-V-v5)
+PREFIXES = ("MiniGrid-", "MiniWorld-", "popgym-")
+
+
+def short(game: str) -> str:
+    """``game`` without its suite's prefix: ``DoorKey-5x5-v0``, ``HalfCheetah-V-v5``."""
+    return game.split("-", 1)[-1] if game.startswith(PREFIXES) else game
+
+
 def table(root: Path, games, methods, after: float, upto: float, seeds=None) -> str:
     """A markdown table, a row per (game, method) cell that has a finished run."""
     columns = [*COLUMNS, "return"]
@@ -77,7 +86,7 @@ def table(root: Path, games, methods, after: float, upto: float, seeds=None) -> 
     ]
     for game, method, n, values in rows:
         text = ["-" if math.isnan(values[c]) else f"{values[c]:.3g}" for c in shown]
-        lines.append(f"| {game.split('-', 1)[-1]} | {method} | {n} | " + " | ".join(text) + " |")
+        lines.append(f"| {short(game)} | {method} | {n} | " + " | ".join(text) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -29,7 +29,7 @@ INSIDE_COLUMNS = {
     "kl": "kl_approx",
     "mc_ev std": "mc_explained_variance_standard",
     "mc_ev orc": "mc_explained_variance_oracle",
-    "|g| actor": "grad_norm_actor",
+    "grad actor": "grad_norm_actor",  # no "|" in a markdown column
     "sat actor": "saturation_actor",
     "sat std": "saturation_standard",
     "sat orc": "saturation_oracle",

@@ -117,7 +117,7 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert tables(remade) == tables(out)
     # ... and what benchmarks/inside.py reads: it sees the same inside the restored runs
     inside = run("benchmarks/inside.py", str(tmp_path / "ablation")).splitlines()[1:]
-    assert inside == inside_before and "| entropy | |g| actor | sat actor |" in inside[1]
+    assert inside == inside_before and "| entropy | grad actor | sat actor |" in inside[1]
     # --doc writes the tables between the suite's markers, keeps the rest, copies the curves
     doc = tmp_path / "docs" / "results.md"
     doc.parent.mkdir()
@@ -522,6 +522,7 @@ def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
     assert header == "| game | method | n | entropy | mc_ev orc | return |"  # nothing else logged
     assert dcrl == "| DoorKey-5x5-v0 | dcrl | 2 | 2.25 | 0.5 | 0 |"
     assert recurrent == "| DoorKey-5x5-v0 | recurrent | 1 | - | - | 0 |"  # aac never ran
+    assert script["short"]("HalfCheetah-V-v5") == "HalfCheetah-V-v5"  # no prefix to drop
     late = script["cell"]([tmp_path / game / "recurrent" / "seed0" / "summary.json"], 0, 2000)
     assert late["return"] == pytest.approx(1.0) and late["entropy"] == pytest.approx(5.0)
 
@@ -815,28 +816,51 @@ def test_the_paper_table_shares_interval_is_the_differences_over_the_margin(tmp_
     assert share == f"{float(value) / 0.4:.2f} [{low / 0.4:.2f}, {high / 0.4:.2f}]"
 
 
-def test_the_reward_scale_run_scales_the_reward_of_the_runs_envs_alone(tmp_path, monkeypatch):
+def test_the_reward_scale_run_scales_the_reward_alone_and_a_resume_keeps_it(
+    tmp_path, monkeypatch, capsys
+):
+    import dataclasses
+
     from torchrl.envs import RewardScaling
 
     from torchrl_dcrl.envs.control import initial_statistics
-    from torchrl_dcrl.training import loop
-    from torchrl_dcrl.training.defaults import control_defaults
+    from torchrl_dcrl.training import loop, parse_args
 
-    kwargs = {"gamma": 0.99, "seed": 3}
-    measured = initial_statistics("Pendulum-P-v1", **kwargs)
-    # the script's one change, where the loop measures a run's normalization
-    monkeypatch.setattr(
-        loop, "initial_statistics", benchmark("reward_scale").scaled_statistics(0.1)
-    )
-    config = TrainConfig(
-        **control_defaults(), env="Pendulum-P-v1", seed=3, log_dir=str(tmp_path / "run")
-    )
-    run = loop.setup(config)
-    scaled = run.env_statistics
-    assert scaled["reward"] == pytest.approx(0.1 * measured.reward_scale)
-    assert scaled["observation"] == measured.to_dict()["observation"]
-    assert scaled["state"] == measured.to_dict()["state"]
-    env = run.make_env(num_envs=2, seed=0)  # the training envs divide by the scaled spread
+    script = benchmark("reward_scale")
+    monkeypatch.setattr(loop, "initial_statistics", loop.initial_statistics)  # undone after
+    seen = {}
+
+    def set_up(defaults, argv, prog=None, env_defaults=None):  # main, without the training
+        seen["run"] = loop.setup(parse_args(argv, defaults, prog=prog, env_defaults=env_defaults))
+        return 0
+
+    monkeypatch.setattr(script, "main", set_up)
+    argv = ["--factor", "0.1", "--env", "Pendulum-P-v1", "--seed", "3", "--out", str(tmp_path)]
+    assert script.run(argv) == 0
+    run = seen["run"]
+    assert run.log_dir == tmp_path / "Pendulum-P-v1" / "dcrl_reward0.1" / "seed3"
+    measured = initial_statistics("Pendulum-P-v1", gamma=run.config.gamma, seed=3)
+    expected = dataclasses.replace(measured, reward_scale=0.1 * measured.reward_scale).to_dict()
+    assert run.env_statistics["reward"] == pytest.approx(expected["reward"])
+    assert run.env_statistics["observation"] == expected["observation"]
+    assert run.env_statistics["state"] == expected["state"]
+    env = run.make_env(num_envs=2, seed=0)  # the training envs' rewards times the scaled scale
     (scaling,) = [t for t in env.transform if isinstance(t, RewardScaling)]
-    assert scaling.scale.item() == pytest.approx(0.1 * measured.reward_scale)
+    assert scaling.scale.item() == pytest.approx(expected["reward"])
     env.close()
+
+    # a resume reads the scale from the checkpoint: it does not measure it again
+    loop.checkpoint(run)
+    monkeypatch.setattr(loop, "initial_statistics", initial_statistics)
+    resumed = loop.setup(parse_args(["--resume", str(run.log_dir)], script.ppo_dcrl.DEFAULTS))
+    assert resumed.env_statistics["reward"] == pytest.approx(expected["reward"])
+
+    for flag, value in (
+        ("--env", "MiniGrid-Empty-5x5-v0"),
+        ("--factor", "nan"),
+        ("--log-dir", "x"),
+    ):
+        flags = {**dict(zip(argv[::2], argv[1::2], strict=True)), flag: value}
+        with pytest.raises(SystemExit):
+            script.run([x for kv in flags.items() for x in kv])
+        assert flag in capsys.readouterr().err  # the message names the offending flag
