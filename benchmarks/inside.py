@@ -27,6 +27,7 @@ from curves import return_at
 from records import INSIDE_COLUMNS as COLUMNS
 from records import finished_runs
 
+from torchrl_dcrl.envs.factory import control_task
 from torchrl_dcrl.training.plotting import read_scalar
 
 
@@ -60,13 +61,10 @@ def cell(runs: list[Path], after: float, upto: float) -> dict[str, float]:
     return out
 
 
-#: suite prefixes a row drops; a control task keeps its whole id (HalfCheetah-V-v5)
-PREFIXES = ("MiniGrid-", "MiniWorld-", "popgym-")
-
-
 def short(game: str) -> str:
-    """``game`` without its suite's prefix: ``DoorKey-5x5-v0``, ``HalfCheetah-V-v5``."""
-    return game.split("-", 1)[-1] if game.startswith(PREFIXES) else game
+    """``game`` without its suite's prefix (``DoorKey-5x5-v0``); a control task keeps its whole
+    id (``HalfCheetah-V-v5``), whose first part names the task, not a suite."""
+    return game if control_task(game) else game.split("-", 1)[-1]
 
 
 def table(root: Path, games, methods, after: float, upto: float, seeds=None) -> str:
