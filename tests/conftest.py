@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -14,6 +16,19 @@ from torchrl.modules import LSTMModule, OneHotCategorical, ProbabilisticActor
 sys.path.insert(0, str(Path(__file__).parent))
 
 OBS, STATE, HIDDEN, ACTIONS = 3, 5, 8, 4
+
+#: torch threads of every test: one per xdist worker (two workers share the two cores), else
+#: torch's default; a test that trains may set its run's own count, the fixture below undoes it
+THREADS = 1 if os.environ.get("PYTEST_XDIST_WORKER") else torch.get_num_threads()
+torch.set_num_threads(THREADS)  # the package's doctests too (this conftest's fixtures miss them)
+
+
+@pytest.fixture(autouse=True)
+def _torch_threads():
+    """Each test starts at :data:`THREADS` (training sets ``torch.set_num_threads`` for good)."""
+    torch.set_num_threads(THREADS)
+    yield
+    torch.set_num_threads(THREADS)
 
 
 class Concat(nn.Module):

@@ -302,10 +302,15 @@ def test_a_checkpoint_of_another_format_or_other_networks_is_one_line_naming_the
     assert "written by torchrl-dcrl 9.9" in err
 
 
+#: updates of 64 envs x 64 steps (about a second each): the second signal lands inside the
+#: update the first one lets finish, even when a loaded machine reads the run's stderr late
+LONG_UPDATES = ("--num-envs", "64", "--steps-per-env", "64")
+
+
 def test_a_second_signal_stops_at_once(tmp_path):
     log_dir = tmp_path / "run"
     cmd = [sys.executable, str(ROOT / "recipes" / "a2c_dcrl.py"),
-           *_a2c_argv(log_dir, 400 * FRAMES_PER_UPDATE)]  # fmt: skip
+           *_a2c_argv(log_dir, 400 * FRAMES_PER_UPDATE, *LONG_UPDATES)]  # fmt: skip
     process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not _rows(log_dir) and process.poll() is None and time.monotonic() < deadline:

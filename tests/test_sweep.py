@@ -1,4 +1,5 @@
-"""Sweeps on Ray and the Ray collector. The Ray tests share one local cluster (2 CPUs)."""
+"""Sweeps on Ray and the Ray collector. The Ray tests share one local cluster (2 CPUs), and
+under ``pytest -n`` one worker (the ``ray`` xdist group)."""
 
 import csv
 import dataclasses
@@ -133,6 +134,7 @@ def ray_cluster():
     ray.shutdown()
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_two_run_sweep_writes_its_table_and_a_rerun_redoes_nothing(ray_cluster, tmp_path):
     runs = make_grid([ENV], ["dcrl", "uaac"], [0])
     rows = run_sweep(runs, BASE, tmp_path, progress=False)
@@ -155,6 +157,7 @@ def test_two_run_sweep_writes_its_table_and_a_rerun_redoes_nothing(ray_cluster, 
     assert mtimes == [(Path(r["log_dir"]) / "summary.json").stat().st_mtime_ns for r in rows]
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_a_failing_run_is_reported_and_retried_once(ray_cluster, tmp_path):
     runs = [SweepRun("MiniGrid-NoSuchGame-v0", "dcrl", 0), SweepRun(ENV, "recurrent", 0)]
     rows = run_sweep(runs, BASE, tmp_path, progress=False, retries=1)
@@ -167,6 +170,7 @@ def test_a_failing_run_is_reported_and_retried_once(ray_cluster, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     # the command line in its own process (its own local cluster), interrupted once the first
     # run has finished while the second, longer one is in flight
@@ -199,6 +203,7 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     assert summary["config"]["resume"] == str(second)  # continued from its checkpoint
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     # LavaGap: a random walk steps into the lava soon, so episodes restart inside the batches
     config = TrainConfig(
@@ -239,6 +244,7 @@ def test_ray_collector_batches_match_the_local_layout(ray_cluster, tmp_path):
     torch.testing.assert_close(replay["logits"], batch["logits"], atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_training_with_the_ray_collector(ray_cluster, tmp_path):
     config = TrainConfig(
         env=ENV, **{**BASE, "algo": "dcrl", "log_dir": str(tmp_path)}, collector="ray"

@@ -132,7 +132,8 @@ def _cli(config: dict) -> list[str]:
 
 def test_resume_after_kill_loses_and_repeats_no_metric_rows(tmp_path):
     log_dir = tmp_path / "run"
-    config = {**A2C_SMALL, "total_frames": 32 * 40, "checkpoint_every": 5, "eval_episodes": 2}
+    # a budget far beyond the kill (a loaded machine may poll late), resumed past the kill
+    config = {**A2C_SMALL, "total_frames": 32 * 400, "checkpoint_every": 5, "eval_episodes": 2}
     args = [*_cli(config), "--log-dir", str(log_dir)]
     process = subprocess.Popen(
         [sys.executable, str(ROOT / "recipes" / "a2c_dcrl.py"), *args],
@@ -148,13 +149,17 @@ def test_resume_after_kill_loses_and_repeats_no_metric_rows(tmp_path):
         time.sleep(0.05)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
-    assert len(scalar_steps(log_dir)) < 40, "the run finished before it was killed"
-    resumed = run_recipe("a2c_dcrl.py", "--resume", str(log_dir), "--no-progress")
+    killed = len(scalar_steps(log_dir))
+    assert 10 <= killed < 400, "the run finished before it was killed"
+    n = max(40, killed + 10)  # past the kill: the resume repeats the rows after the checkpoint
+    resumed = run_recipe(
+        "a2c_dcrl.py", "--resume", str(log_dir), "--total-frames", str(32 * n), "--no-progress"
+    )
     assert resumed.returncode == 0, resumed.stderr
     steps = scalar_steps(log_dir)
-    assert steps == [32 * (i + 1) for i in range(40)], "duplicate or missing rows"
+    assert steps == [32 * (i + 1) for i in range(n)], "duplicate or missing rows"
     summary = json.loads((log_dir / "summary.json").read_text())
-    assert summary["frames"] == 32 * 40 and summary["updates"] == 40
+    assert summary["frames"] == 32 * n and summary["updates"] == n
 
 
 def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):
@@ -182,8 +187,10 @@ def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):
         (["--sequence-length", "5"], "--sequence-length"),
     ],
 )
-def test_bad_flags_exit_with_one_line(args, message):
-    result = run_recipe("ppo_dcrl.py", *args, "--total-frames", "256")
+def test_bad_flags_exit_with_one_line(args, message, tmp_path):
+    result = run_recipe(
+        "ppo_dcrl.py", *args, "--total-frames", "256", "--log-dir", str(tmp_path / "run")
+    )
     assert result.returncode == 2
     assert message in result.stderr and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
