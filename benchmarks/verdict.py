@@ -7,7 +7,12 @@ finished (the seeds both finished on every game): the mean difference DCRL minus
 in final training return with rliable's 95 % interval, games and runs resampled (better or
 worse where it excludes 0, else level), the same with runs resampled within games only, the
 probability of improvement ``P(DCRL > baseline)`` and the difference in learning speed. A
-tuned suite is judged on the games its tuning did not choose on (:data:`LEFT_OUT`). Writes
+tuned suite is judged on the games its tuning did not choose on (:data:`LEFT_OUT`). A suite
+whose tasks' returns have scales of their own (continuous control, ``report.one_scale``) has
+no mean difference over its tasks: its verdict reads ``P(DCRL > baseline)`` instead (better or
+worse where the interval excludes 0.5; rliable resamples runs within tasks for it, so the
+verdict holds for these tasks, not for tasks like them), drawn at :data:`MIN_P_SEEDS` seeds
+or more, and its difference columns are empty. Writes
 the table between ``<!-- verdict -->`` markers of ``--doc`` and the figure of every suite's
 ``P(DCRL > baseline)`` next to it (``results/overview.png``). Reads the committed records
 only; trains nothing.
@@ -19,7 +24,7 @@ import argparse
 from pathlib import Path
 
 from records import load_cells, restore
-from report import compare, split_doc
+from report import compare, one_scale, split_doc
 from suites import DEFAULT_VIEW, SUITES, TUNING_GAMES
 
 #: suite -> how the verdict table names it: the suites whose comparison a reader decides on
@@ -32,8 +37,12 @@ VERDICT = {
     "paper_ppo": "MiniGrid, PPO 5e5 frames, 4 games",
     "miniworld": "MiniWorld, PPO, 4 tasks",
     "popgym": "POPGym, PPO 1e6 frames, 6 envs",
+    "control": "MuJoCo and Pendulum, -P/-V, PPO 1e6 frames, 3 tasks",
 }
 TARGET = "dcrl"
+#: seeds a verdict from ``P(DCRL > baseline)`` needs: at two, rliable's bootstrap of two runs
+#: per method collapses to a point wherever the four pairs of a task agree
+MIN_P_SEEDS = 3
 #: suite -> games its verdict leaves out: a tuned suite is judged on the games the tuning did
 #: not choose on
 LEFT_OUT = {"paper_27_tuned": TUNING_GAMES}
@@ -55,8 +64,32 @@ def rows(out: Path, records: Path | None, suites=VERDICT, without=()) -> list[di
         for other in names:
             result = compare(cells, games, TARGET, other, suite, frames)
             if result["seeds"] >= 2:
-                found.append({"suite": suite, "baseline": other, **result})
+                found.append(
+                    {"suite": suite, "baseline": other, "one_scale": one_scale(games), **result}
+                )
     return found
+
+
+def verdict_of(row: dict) -> str:
+    """A row's verdict: from the mean difference with games and runs resampled (better or
+    worse where its interval excludes 0), or, for tasks of scales of their own, from
+    ``P(DCRL > baseline)`` (where its interval excludes 0.5; ``-`` below
+    :data:`MIN_P_SEEDS` seeds).
+
+    Examples:
+        >>> from aggregate import Estimate
+        >>> p = Estimate(0.9, 0.6, 1.0, "runs within games, per method")
+        >>> verdict_of({"one_scale": False, "improvement": p, "seeds": 3})
+        'better'
+        >>> verdict_of({"one_scale": False, "improvement": p, "seeds": 2})
+        '-'
+    """
+    if row.get("one_scale", True):
+        return row["differences"]["training return"][1].verdict
+    if row["seeds"] < MIN_P_SEEDS:
+        return "-"
+    p = row["improvement"]
+    return "better" if p.low > 0.5 else "worse" if p.high < 0.5 else "level"
 
 
 def table(found: list[dict]) -> str:
@@ -70,15 +103,21 @@ def table(found: list[dict]) -> str:
     for row in found:
         within, across = row["differences"]["training return"]
         speed = row["differences"]["learning speed"][1]
+        texts = (
+            (across.text(), within.text(), speed.text())
+            if row.get("one_scale", True)
+            else ("- (each task its own scale)", "-", "-")
+        )
         lines.append(
             f"| {VERDICT.get(row['suite'], row['suite'])} (`{row['suite']}`) | {row['baseline']} "
-            f"| {row['seeds']} x {row['games']} | **{across.verdict}** | {across.text()} | "
-            f"{within.text()} | {row['improvement'].text(3, False)} | {speed.text()} |"
+            f"| {row['seeds']} x {row['games']} | **{verdict_of(row)}** | {texts[0]} | "
+            f"{texts[1]} | {row['improvement'].text(3, False)} | {texts[2]} |"
         )
     return "\n".join(lines) + "\n"
 
 
-#: the methods of the cost table, in its column order
+#: the methods of the cost table, in its column order (what DCRL costs against the baselines
+#: of the paper; the memoryless baseline of ``control`` is on its own page's frames/s table)
 COST_METHODS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl")
 
 
@@ -122,7 +161,7 @@ def figure(found: list[dict], path: Path) -> None:
     labels = []
     for i, row in enumerate(found):
         p = row["improvement"]
-        verdict = row["differences"]["training return"][1].verdict
+        verdict = verdict_of(row)
         color = {"better": "tab:green", "worse": "tab:red"}.get(verdict, "tab:gray")
         ax.plot([p.low, p.high], [i, i], color=color, linewidth=4, alpha=0.6)
         ax.plot([p.value], [i], "o", color="black", markersize=4)
@@ -134,7 +173,8 @@ def figure(found: list[dict], path: Path) -> None:
     ax.set_xlabel("P(DCRL > baseline): a DCRL run beats a baseline run on the same game")
     ax.set_title(
         "95 % intervals, runs resampled within games; colour: the verdict on the return "
-        "difference\n(green better, grey level, red worse; games and runs resampled)",
+        "difference\n(green better, grey level, red worse; games and runs resampled; where "
+        "each task has its own scale, on this P)",
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)

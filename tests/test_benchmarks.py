@@ -73,6 +73,7 @@ def test_miniworld_views_draws_each_suite_task_at_both_sizes(tmp_path):
     assert width > height > 0
 
 
+@pytest.mark.xdist_group("ray")  # its suite starts a local Ray cluster
 def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     args = [
         "benchmarks/suite.py",
@@ -551,6 +552,66 @@ def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tm
     assert "| 1.000 [1.000, 1.000] |" in recurrent  # every DCRL run beats every recurrent one
     verdict.figure(found, tmp_path / "overview.png")
     assert (tmp_path / "overview.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _control_records(root: Path, seeds, offsets: dict) -> None:
+    """Hand-made control runs: each method's return is its task's scale plus its offset on
+    that task, plus 0.01 x seed."""
+    games = benchmark("suites").SUITES["control"].games
+    scale = dict(zip(games, (-200.0, 2000.0, 900.0), strict=True))  # three scales of their own
+    for method, per_task in offsets.items():
+        for game, offset in zip(games, per_task, strict=True):
+            for seed in seeds:
+                cell = root / "control" / game / method
+                value = scale[game] + offset + 0.01 * seed
+                _write_summary(cell, seed, value, value)
+                curve = cell / f"seed{seed}" / "metrics" / "scalars" / "train"
+                curve.mkdir(parents=True)
+                (curve / "episode_return.csv").write_text(f"500000,{value}\n1000000,{value}\n")
+
+
+def test_the_control_verdict_reads_the_probability_of_improvement_not_a_mean_over_tasks(
+    tmp_path,
+):
+    verdict = benchmark("verdict")
+    # DCRL 1 above its tasks' scales. Each baseline row gives another verdict under each rule:
+    # recurrent (0, 0, +50): DCRL wins 2 tasks of 3, P = 0.667 -> better, while the mean
+    # difference is -15.7 (worse with runs resampled, level with tasks resampled too); uaac
+    # (-100, +2, +2): P = 0.333 -> worse, mean +33 (better, or level). memoryless: on every
+    # task the middle seed's run is 1 below DCRL's and the others 1 above, so P = 1/3 with an
+    # interval that straddles 0.5 -> level.
+    offsets = {"dcrl": (1.0, 1.0, 1.0), "recurrent": (0.0, 0.0, 50.0), "uaac": (-100.0, 2.0, 2.0)}
+    _control_records(tmp_path, (0, 1, 2), offsets)
+    for seed, shift in enumerate((2.0, 0.0, 2.0)):
+        _control_records(tmp_path, (seed,), {"memoryless": (shift, shift, shift)})
+    found = verdict.rows(tmp_path, None, ["control"])
+    assert [r["baseline"] for r in found] == ["memoryless", "recurrent", "uaac"]
+    assert [verdict.verdict_of(r) for r in found] == ["level", "better", "worse"]
+    memoryless, recurrent, uaac = (
+        line for line in verdict.table(found).splitlines() if "`control`" in line
+    )
+    assert "| recurrent | 3 x 3 | **better** | - (each task its own scale) | - |" in recurrent
+    assert "| 0.667 [0.667, 0.667] | - |" in recurrent  # no ties: every pair on a task agrees
+    assert "| uaac | 3 x 3 | **worse** |" in uaac and "| 0.333 [0.333, 0.333] |" in uaac
+    p = found[0]["improvement"]
+    assert p.value == pytest.approx(1 / 3) and p.low < 0.5 < p.high and "**level**" in memoryless
+    verdict.figure(found, tmp_path / "overview.png")
+    assert (tmp_path / "overview.png").read_bytes()[:4] == b"\x89PNG"
+    costs = verdict.cost(tmp_path, ["control"])
+    assert "| `control` | - | - | - | - | - | - |" in costs  # no run recorded its frames/s
+    # at two seeds the same records draw no verdict
+    shutil.rmtree(tmp_path / "control")
+    _control_records(tmp_path, (0, 1), offsets)
+    two = verdict.rows(tmp_path, None, ["control"])
+    assert [(r["seeds"], verdict.verdict_of(r)) for r in two] == [(2, "-"), (2, "-")]
+
+
+@pytest.mark.parametrize("name", ["aggregate", "probe_networks", "tuning", "verdict"])
+def test_the_benchmark_modules_examples_run(name):
+    import doctest
+
+    failed, tried = doctest.testmod(benchmark(name))
+    assert tried > 0 and failed == 0
 
 
 def test_the_tuning_rule_keeps_the_default_unless_another_is_clearly_higher():
