@@ -89,9 +89,19 @@ class Estimate:
     @property
     def verdict(self) -> str:
         """``better`` if the interval lies above 0, ``worse`` if below, else ``level``."""
-        if self.low > 0:
+        return self.against(0.0)
+
+    def against(self, line: float) -> str:
+        """``better`` if the interval lies above ``line``, ``worse`` if below, else ``level``
+        (a difference against 0, a probability of improvement against 0.5).
+
+        Examples:
+            >>> Estimate(0.6, 0.52, 0.7, "runs within games, per method").against(0.5)
+            'better'
+        """
+        if self.low > line:
             return "better"
-        if self.high < 0:
+        if self.high < line:
             return "worse"
         return "level"
 

@@ -84,12 +84,9 @@ def verdict_of(row: dict) -> str:
         >>> verdict_of({"one_scale": False, "improvement": p, "seeds": 2})
         '-'
     """
-    if row.get("one_scale", True):
+    if row["one_scale"]:
         return row["differences"]["training return"][1].verdict
-    if row["seeds"] < MIN_P_SEEDS:
-        return "-"
-    p = row["improvement"]
-    return "better" if p.low > 0.5 else "worse" if p.high < 0.5 else "level"
+    return row["improvement"].against(0.5) if row["seeds"] >= MIN_P_SEEDS else "-"
 
 
 def table(found: list[dict]) -> str:
@@ -105,7 +102,7 @@ def table(found: list[dict]) -> str:
         speed = row["differences"]["learning speed"][1]
         texts = (
             (across.text(), within.text(), speed.text())
-            if row.get("one_scale", True)
+            if row["one_scale"]
             else ("- (each task its own scale)", "-", "-")
         )
         lines.append(
