@@ -6,7 +6,8 @@ update (times and frames/s aside) and the summary's returns, with the CPU they w
 on. ``tests/test_behaviour.py`` runs the same cases and compares. Floating point differs
 between CPUs (another vector unit sums in another order, and a few hundred updates later two
 runs of one seed part: docs/results/fair_baselines.md), so the comparison is exact on the CPU
-the file was written on and to 1e-5 elsewhere.
+the file was written on and to 1e-4 elsewhere (``test_behaviour.CROSS_CPU``; an explained
+variance, a difference of nearly equal numbers, by its ``1 - EV``).
 """
 
 from __future__ import annotations

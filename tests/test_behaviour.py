@@ -2,7 +2,8 @@
 
 The file was written by ``python tests/behaviour.py`` before the loop was split into modules
 (issue 32); a change that alters any number of any update of these runs fails here. Exact on
-the CPU the file was written on, to 1e-5 elsewhere (tests/behaviour.py says why).
+the CPU the file was written on, to 1e-4 elsewhere (an explained variance by
+its ``1 - EV``; tests/behaviour.py says why).
 """
 
 import json
@@ -12,6 +13,10 @@ import pytest
 from behaviour import CASES, GOLDEN, cpu, run_case, run_resumed
 
 GOLD = json.loads(GOLDEN.read_text())
+#: relative tolerance on another CPU than the golden file's: the largest drift seen, the
+#: golden file's AVX2 against AVX-512 over these runs, is 1.9e-5 (an explained variance's
+#: ratio on the Oracle Guiding A2C run) and grows with the updates as the runs part
+CROSS_CPU = 1e-4
 
 
 def same(actual, expected, exact: bool, where: str) -> None:
@@ -27,8 +32,13 @@ def same(actual, expected, exact: bool, where: str) -> None:
         assert isinstance(actual, float) and math.isnan(actual), f"{where}: {actual} != nan"
     elif exact:
         assert actual == expected, f"{where}: {actual!r} != {expected!r}"
+    elif "explained_variance" in where:
+        # ``1 - var(y - v) / var(y)`` subtracts nearly equal numbers where the critic is good
+        # (or bad) by a little, so another CPU's rounding moves it far more than the ratio:
+        # compare the ratio
+        assert 1 - actual == pytest.approx(1 - expected, rel=CROSS_CPU), where
     else:
-        assert actual == pytest.approx(expected, rel=1e-5, abs=1e-7), f"{where}"
+        assert actual == pytest.approx(expected, rel=CROSS_CPU, abs=1e-7), where
 
 
 @pytest.mark.parametrize("name", [*CASES, "dcrl_ppo_resumed"])
