@@ -255,6 +255,38 @@ def tuned(method: str) -> dict[str, object]:
     return {"algo": method, **({} if choice == "scale_layer" else CONDITIONINGS[choice])}
 
 
+#: issue 40 item 1: grid worlds outside every list used so far (paper_27's 27 games, the tuning
+#: games, the a2c/ppo suites'), to find games that tell methods apart at A2C 1e5 frames. MiniGrid:
+#: the siblings of the games that discriminated in paper_27 (DistShift1, Dynamic-Obstacles,
+#: LavaGap/LavaCrossing, MultiRoom) and of those learned by all (Empty-16x16, larger than the
+#: four saturated Empty games); Memory (at chance in paper_27), KeyCorridor S3R3+, ObstructedMaze
+#: and the mission games are left out. BabyAI: every level whose mission is one fixed sentence
+#: over 30 resets (no network reads the text, so a level whose goal changes with it cannot be
+#: learned by any method; checked when the list was made). docs/results/when_dcrl_pays.md
+#: pre-registers how the probe's runs choose the study's games
+PAYS_CANDIDATES = [
+    "MiniGrid-DistShift2-v0",
+    "MiniGrid-Dynamic-Obstacles-6x6-v0",
+    "MiniGrid-Dynamic-Obstacles-Random-5x5-v0",
+    "MiniGrid-Dynamic-Obstacles-Random-6x6-v0",
+    "MiniGrid-LavaCrossingS9N2-v0",
+    "MiniGrid-SimpleCrossingS9N3-v0",
+    "MiniGrid-RedBlueDoors-8x8-v0",
+    "MiniGrid-Empty-16x16-v0",
+    "MiniGrid-MultiRoom-N4-S5-v0",
+    "BabyAI-GoToRedBallGrey-v0",
+    "BabyAI-GoToRedBallNoDists-v0",
+    "BabyAI-GoToRedBall-v0",
+    "BabyAI-OpenRedDoor-v0",
+    "BabyAI-OneRoomS8-v0",
+    "BabyAI-UnlockLocal-v0",
+    "BabyAI-KeyInBox-v0",
+    "BabyAI-OpenRedBlueDoors-v0",
+]
+#: the probe's methods: DCRL and UAAC at the default conditioning (issue 40: "a cheap probe")
+PAYS_PROBE_METHODS = ("uaac", "dcrl")
+
+
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
 #: image only; the others observe the heading too
 SUITES = {
@@ -407,6 +439,13 @@ SUITES = {
     # choice, or not, on the 24 games it was not made on
     "paper_27_tuned": Suite(
         a2c_defaults, 100_000, HELD_OUT_FIRST, image_only({m: tuned(m) for m in PAPER_27_METHODS})
+    ),
+    # issue 40 item 1: which grid worlds tell methods apart (docs/results/when_dcrl_pays.md)
+    "pays_probe": Suite(
+        a2c_defaults,
+        100_000,
+        PAYS_CANDIDATES,
+        image_only({a: {"algo": a} for a in PAYS_PROBE_METHODS}),
     ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from torchrl_dcrl.envs import simulator_of
+from torchrl_dcrl.envs.factory import MINIGRID_PREFIXES
 from torchrl_dcrl.training import CheckpointError, evaluate
 from torchrl_dcrl.training.cli import OneLineParser
 from torchrl_dcrl.training.evaluation import (
@@ -27,7 +28,7 @@ from torchrl_dcrl.training.evaluation import (
 
 def _frame(env, config):
     sim = simulator_of(env.base_env).envs[0].unwrapped
-    if config.env.startswith("MiniGrid-"):
+    if config.env.startswith(MINIGRID_PREFIXES):
         return sim.get_frame(highlight=True, tile_size=24)
     if config.env.startswith("MiniWorld-"):
         return sim.render_obs()
@@ -37,7 +38,7 @@ def _frame(env, config):
 def action_text(freq: list[float], env_id: str) -> str:
     """``"left 49%, right 51%, forward 0%"``: MiniGrid's actions by name, others by index."""
     names = [str(i) for i in range(len(freq))]
-    if env_id.startswith("MiniGrid-"):
+    if env_id.startswith(MINIGRID_PREFIXES):
         from minigrid.core.actions import Actions
 
         names = [Actions(i).name for i in range(len(freq))]

@@ -33,10 +33,11 @@ def one_hot(index, n, batch):
         ("MiniGrid-DoorKey-5x5-v0", 3, (5, 5)),
         ("MiniGrid-KeyCorridorS3R1-v0", 7, (7, 3)),  # not square
         ("MiniGrid-Empty-Random-6x6-v0", 3, (6, 6)),
+        ("BabyAI-OpenRedDoor-v0", 3, (9, 5)),  # a BabyAI level, through make_env's prefix
     ],
 )
 def test_minigrid_specs_and_shapes(env_id, view, grid):
-    env = make_minigrid_env(env_id, num_envs=3, agent_view_size=view)
+    env = make_env(env_id, num_envs=3, agent_view_size=view)
     check_env_specs(env)
     td = env.reset()
     assert td["observation"].shape == (3, view, view, 3)

@@ -8,11 +8,23 @@ from typing import Any
 
 from torchrl.envs import TransformedEnv
 
-__all__ = ["CONTROL_PREFIXES", "SUITES", "control_task", "make_env", "success_threshold"]
+__all__ = [
+    "CONTROL_PREFIXES",
+    "MINIGRID_PREFIXES",
+    "SUITES",
+    "control_task",
+    "make_env",
+    "success_threshold",
+]
 
+#: the id prefixes of the grid worlds: MiniGrid's games and BabyAI's levels, which are MiniGrid
+#: envs with the same codes and actions (their text mission is dropped: no network reads it, so
+#: only a level whose mission is fixed, such as ``BabyAI-GoToRedBallGrey-v0``, can be learned)
+MINIGRID_PREFIXES = ("MiniGrid-", "BabyAI-")
 #: id prefix -> (module, builder): the suites ``make_env`` knows.
 SUITES = {
     "MiniGrid-": ("torchrl_dcrl.envs.minigrid", "make_minigrid_env"),
+    "BabyAI-": ("torchrl_dcrl.envs.minigrid", "make_minigrid_env"),
     "MiniWorld-": ("torchrl_dcrl.envs.miniworld", "make_miniworld_env"),
     "popgym-": ("torchrl_dcrl.envs.popgym", "make_popgym_env"),
     # continuous control with half the observation hidden (-P positions, -V velocities)

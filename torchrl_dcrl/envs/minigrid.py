@@ -10,6 +10,7 @@ import torch
 from torchrl.envs import TransformedEnv
 
 from torchrl_dcrl.envs.checks import unknown_id
+from torchrl_dcrl.envs.factory import MINIGRID_PREFIXES
 from torchrl_dcrl.envs.vector import batched_privileged_env
 
 __all__ = ["MiniGridPrivileged", "code_space", "encode_full_grid", "make_minigrid_env"]
@@ -111,7 +112,9 @@ def make_minigrid_env(
     ``is_init``, ``episode_reward`` and ``step_count``.
 
     Args:
-        env_id: a registered MiniGrid id, e.g. ``"MiniGrid-DoorKey-5x5-v0"``.
+        env_id: a registered MiniGrid or BabyAI id, e.g. ``"MiniGrid-DoorKey-5x5-v0"``,
+            ``"BabyAI-GoToRedBallGrey-v0"`` (a network here reads no mission text, so only
+            levels whose mission is fixed can be learned).
         num_envs: number of envs in the batch.
         agent_view_size: side of the egocentric view (odd, >= 3).
         seed: seeds env ``i`` with ``seed + i``.
@@ -135,7 +138,7 @@ def make_minigrid_env(
             "MiniGrid is not installed: pip install -c constraints.txt -e '.[envs]' (README)"
         )
     if env_id not in gym.registry:
-        known = sorted(k for k in gym.registry if k.startswith("MiniGrid-"))
+        known = sorted(k for k in gym.registry if k.startswith(MINIGRID_PREFIXES))
         raise unknown_id("MiniGrid", env_id, known)
     if not isinstance(gym.make(env_id).unwrapped, MiniGridEnv):
         raise ValueError(f"{env_id!r} is not a MiniGrid env")

@@ -7,6 +7,8 @@ import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
+from torchrl_dcrl.envs.factory import MINIGRID_PREFIXES
+
 __all__ = [
     "ALGORITHMS",
     "ConfigError",
@@ -310,7 +312,7 @@ def env_kwargs(config: TrainConfig, statistics: dict | None = None) -> dict[str,
         {'previous_action': True}
     """
     kwargs: dict[str, Any] = {}
-    if config.env.startswith("MiniGrid-"):
+    if config.env.startswith(MINIGRID_PREFIXES):
         kwargs = {"agent_view_size": config.agent_view_size}
     elif config.env.startswith("MiniWorld-"):
         height, width = _obs_size(config.obs_size)
