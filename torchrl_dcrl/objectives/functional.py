@@ -15,6 +15,7 @@ import math
 from typing import NamedTuple
 
 import torch
+from torch.compiler import is_dynamo_compiling
 from torchrl.objectives.value.functional import (
     generalized_advantage_estimate as _loop_gae,
 )
@@ -72,7 +73,12 @@ def check_unit_interval(name: str, value: Scalar) -> None:
 
 
 def check_inputs(time_dim: int, **tensors: torch.Tensor | None) -> None:
-    """Validate GAE inputs: one shape (that of ``reward``), bool masks, finite numbers."""
+    """Validate GAE inputs: one shape (that of ``reward``), bool masks, finite numbers.
+
+    The finiteness check reads the values, which ``torch.compile`` cannot trace without a graph
+    break; while dynamo traces it is left out (the shapes and dtypes are still checked), so a
+    compiled loss that runs its estimator stays one graph.
+    """
     shape = tensors["reward"].shape
     for name, tensor in tensors.items():
         if tensor is None:
@@ -87,7 +93,7 @@ def check_inputs(time_dim: int, **tensors: torch.Tensor | None) -> None:
         if name in ("done", "terminated"):
             if tensor.dtype is not torch.bool:
                 raise TypeError(f"{name} must be a bool tensor, got {tensor.dtype}")
-        elif not torch.isfinite(tensor).all():
+        elif not is_dynamo_compiling() and not torch.isfinite(tensor).all():
             raise ValueError(f"{name} holds NaN or infinite entries")
     if len(shape) < 2 or not -len(shape) <= time_dim < len(shape):
         raise ValueError(
@@ -106,15 +112,19 @@ def generalized_advantage_estimate(
     terminated: torch.Tensor | None = None,
     *,
     time_dim: int = -2,
+    vectorized: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """GAE of one critic (eq. 1-2): returns ``(advantage, value_target)``.
 
     Dispatches to TorchRL's vectorized kernel (about 3.5x faster on ``[16, 128]``) and falls
     back to its loop kernel where the vectorized one does not hold: at ``gamma * lmbda == 0``
-    it returns zeros instead of the TD error, and it does not take per-step gamma or lambda
-    tensors. Both kernels multiply gamma by an integer mask, which turns a Python float into
-    a float32 tensor; gamma and lambda are therefore cast to the values' dtype first, so that
-    float64 inputs are computed in float64 throughout.
+    it returns zeros instead of the TD error, it does not take per-step gamma or lambda
+    tensors, and under ``torch.compile`` it returns wrong numbers (TorchRL 0.15: off by up to
+    2.0 on a ``[3, 12]`` batch whatever the backend, ``aot_eager`` included), so a compiled
+    call always takes the loop kernel, as TorchRL's own ``GAE`` does (``vectorized`` is off
+    while ``is_dynamo_compiling()``). Both kernels multiply gamma by an integer mask, which
+    turns a Python float into a float32 tensor; gamma and lambda are therefore cast to the
+    values' dtype first, so that float64 inputs are computed in float64 throughout.
 
     Args:
         gamma: discount in [0, 1].
@@ -126,6 +136,7 @@ def generalized_advantage_estimate(
         done: end of trajectory after step t (cuts the trace).
         terminated: end of the episode after step t (stops bootstrapping); ``done`` if None.
         time_dim: the time dimension.
+        vectorized: allow the vectorized kernel (False: always the loop kernel).
 
     Examples:
         >>> import torch
@@ -139,10 +150,12 @@ def generalized_advantage_estimate(
         terminated = done
     gamma = torch.as_tensor(gamma, dtype=value.dtype, device=value.device)
     lmbda = torch.as_tensor(lmbda, dtype=value.dtype, device=value.device)
-    gl = gamma * lmbda
-    degenerate = float(gl.min()) == 0.0
-    per_step = gl.numel() > 1
-    kernel = _loop_gae if degenerate or per_step else _vec_gae
+    if is_dynamo_compiling() or not vectorized:
+        kernel = _loop_gae
+    else:
+        gl = gamma * lmbda
+        degenerate = float(gl.min()) == 0.0
+        kernel = _loop_gae if degenerate or gl.numel() > 1 else _vec_gae
     return kernel(gamma, lmbda, value, next_value, reward, done, terminated, time_dim=time_dim)
 
 
