@@ -9,6 +9,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
+from torch.compiler import is_dynamo_compiling
 from torchrl.modules import GRUModule, LSTMModule, set_recurrent_mode
 from torchrl.objectives.value import ValueEstimatorBase
 
@@ -20,7 +21,14 @@ from torchrl_dcrl.objectives.functional import (
 )
 from torchrl_dcrl.objectives.schedules import BetaSchedule
 
-__all__ = ["CRITICS", "DualGAE", "recurrent_state_keys"]
+__all__ = ["CRITICS", "TORCHRL_KEY_ALIASES", "DualGAE", "recurrent_state_keys"]
+
+#: TorchRL's names of one critic's entries (``GAE``'s, ``ClipPPOLoss``'s), accepted by
+#: ``set_keys`` of :class:`DualGAE` and of the dual-critic losses: they rename the entries of the
+#: standard critic ``V(h)`` (of the oracle critic where it is the only one)
+TORCHRL_KEY_ALIASES = {"value": "{critic}_value", "value_target": "{critic}_value_target"}
+#: ``params`` not passed (a TorchRL loss always passes the keyword, None included)
+_NOT_GIVEN = object()
 
 
 def recurrent_state_keys(network: TensorDictModuleBase | None) -> list[NestedKey]:
@@ -132,10 +140,39 @@ class DualGAE(ValueEstimatorBase):
             else the last.
         device: device of the gamma/lmbda/beta buffers.
 
+    Keyword Args (TorchRL's ``GAE`` options, each supported or refused with its reason):
+        average_gae: standardize the dual advantage over the batch (``GAE``'s option; each
+            critic's own advantage and target are left as they are).
+        vectorized: use TorchRL's vectorized GAE kernel where it holds (default). It is off
+            whatever this says while ``torch.compile`` traces (``is_dynamo_compiling()``), as in
+            TorchRL's ``GAE``: under dynamo that kernel returns wrong advantages.
+        skip_existing: take each critic's values from the tensordict where both its root and
+            ``"next"`` entries are already there instead of running its network (``GAE``'s
+            option; None or False: always run the networks that are given).
+        deactivate_vmap: accepted for ``GAE``'s signature; DualGAE never uses ``vmap`` (each
+            critic runs once on the root and ``"next"`` steps stacked), so it changes nothing.
+        shifted: refused if True. ``GAE``'s ``shifted`` computes the next values by running the
+            critic over the root sequence shifted by one step; for a recurrent critic that is
+            wrong at every episode start and at truncations (the next value must come from the
+            memory after step t on the final observation, :func:`critic_values`), which is why
+            DualGAE computes them its own way.
+
     Keys (``set_keys``): inputs ``oracle_value``, ``standard_value``, ``reward``, ``done``,
     ``terminated`` (the last three read under ``"next"``); outputs ``advantage``,
     ``oracle_advantage``, ``standard_advantage``, ``oracle_value_target``,
-    ``standard_value_target``, ``dual_beta``.
+    ``standard_value_target``, ``dual_beta``. TorchRL's one-critic names are accepted too:
+    ``value`` and ``value_target`` rename the standard critic's (the oracle critic's where it
+    is the only one), :data:`TORCHRL_KEY_ALIASES`.
+
+    Used by a TorchRL loss: DualGAE runs two critics, and TorchRL's losses (``ClipPPOLoss``,
+    ``A2CLoss``) own and train one; as such a loss's value estimator the other critic would
+    never be trained, so a call with the ``params`` keyword of those losses raises and names
+    the two supported paths: :class:`~torchrl_dcrl.DualCriticPPOLoss` /
+    :class:`~torchrl_dcrl.DualCriticA2CLoss`, or DualGAE run ahead of the TorchRL loss on the
+    batch with the oracle critic trained by your own term (docs/torchrl.md).
+
+    Reference: Li, Zhao, Wei, Xing, Xiang, "Dual Critic Reinforcement Learning under Partial
+    Observability", NeurIPS 2024.
 
     Examples:
         >>> import torch
@@ -205,8 +242,26 @@ class DualGAE(ValueEstimatorBase):
         differentiable: bool = False,
         time_dim: int | None = None,
         device: torch.device | None = None,
+        average_gae: bool = False,
+        vectorized: bool = True,
+        skip_existing: bool | None = None,
+        deactivate_vmap: bool = False,
+        shifted: bool = False,
     ) -> None:
-        super().__init__(value_network=None, differentiable=differentiable, device=device)
+        if shifted:
+            raise ValueError(
+                "DualGAE(shifted=True) is not supported: shifted next values run the critic over "
+                "the root sequence moved by one step, which for a recurrent critic is wrong at "
+                "episode starts and truncations; DualGAE bootstraps each next value from the "
+                "memory recorded after the step (critic_values). Leave shifted=False"
+            )
+        super().__init__(
+            value_network=None,
+            differentiable=differentiable,
+            device=device,
+            skip_existing=skip_existing,
+            deactivate_vmap=deactivate_vmap,
+        )
         networks = {"oracle": oracle_value_network, "standard": standard_value_network}
         if critics is None:
             critics = [c for c in CRITICS if networks[c] is not None] or list(CRITICS)
@@ -235,6 +290,42 @@ class DualGAE(ValueEstimatorBase):
         )
         self.clip_beta = bool(clip_beta)
         self.time_dim = time_dim
+        self.average_gae = bool(average_gae)
+        self.vectorized = vectorized
+
+    @property
+    def vectorized(self) -> bool:
+        """Whether the vectorized GAE kernel may be used: never while dynamo traces."""
+        if is_dynamo_compiling():
+            return False
+        return self._vectorized
+
+    @vectorized.setter
+    def vectorized(self, value: bool) -> None:
+        self._vectorized = bool(value)
+
+    def main_critic(self) -> str:
+        """The critic TorchRL's one-critic names (``value``, ``value_target``) refer to."""
+        return "standard" if "standard" in self.critics else "oracle"
+
+    def set_keys(self, **kwargs: NestedKey) -> None:
+        """Rename entries; TorchRL's ``value`` / ``value_target`` name the main critic's.
+
+        Raises:
+            KeyError: a name that is neither a key of this estimator nor a TorchRL alias.
+        """
+        critic = self.main_critic()
+        for alias, name in TORCHRL_KEY_ALIASES.items():
+            if alias in kwargs:
+                kwargs[name.format(critic=critic)] = kwargs.pop(alias)
+        unknown = [k for k in kwargs if k not in self._AcceptedKeys.__dataclass_fields__]
+        if unknown:
+            raise KeyError(
+                f"DualGAE.set_keys: {unknown} are not keys of DualGAE; its keys are "
+                f"{list(self._AcceptedKeys.__dataclass_fields__)} (and TorchRL's "
+                f"{list(TORCHRL_KEY_ALIASES)} for the {critic} critic)"
+            )
+        super().set_keys(**kwargs)
 
     def set_beta(self, beta: float | torch.Tensor) -> None:
         """Change beta in place (by hand; see ``beta=BetaSchedule`` for schedules).
@@ -308,23 +399,28 @@ class DualGAE(ValueEstimatorBase):
         self,
         tensordict: TensorDictBase,
         *,
-        params: TensorDictBase | None = None,
-        target_params: TensorDictBase | None = None,
+        params: TensorDictBase | None = _NOT_GIVEN,
+        target_params: TensorDictBase | None = _NOT_GIVEN,
         time_dim: int | None = None,
     ) -> TensorDictBase:
         """Write the dual advantage, each critic's advantage and target, and ``dual_beta``.
 
         Args:
             tensordict: ``[*B, T]`` collector output.
-            params: unsupported (the networks are called as they are); must be None.
-            target_params: unsupported; must be None.
+            params: the critics' parameters to compute with instead of their own, as a
+                TensorDict ``{"oracle": ..., "standard": ...}`` of
+                ``TensorDict.from_module(network)`` (either may be left out); each is put in
+                place with ``to_module`` for the call. A TorchRL loss's own ``params`` (one
+                critic's, as ``ClipPPOLoss`` passes them) are refused: see the class docstring.
+            target_params: refused (DualGAE has no target networks).
             time_dim: overrides the constructor's ``time_dim``.
 
         Returns:
             ``tensordict``, updated in place.
         """
-        if params is not None or target_params is not None:
-            raise ValueError("DualGAE calls its networks with their own parameters: pass no params")
+        self._check_params(params, target_params)
+        if params is not _NOT_GIVEN and params is not None:
+            return self._with_params(params, tensordict, time_dim)
         if tensordict.batch_dims < 1:
             raise ValueError("DualGAE needs a tensordict with a time dimension, got batch_size []")
         recurrent = [c for c in self.critics if recurrent_state_keys(self.network(c))]
@@ -345,6 +441,15 @@ class DualGAE(ValueEstimatorBase):
             for critic in self.critics:
                 value_key = getattr(keys, f"{critic}_value")
                 network = self.network(critic)
+                if (
+                    network is not None
+                    and self.skip_existing
+                    and (
+                        tensordict.get(value_key, None) is not None
+                        and tensordict.get(_next_key(value_key), None) is not None
+                    )
+                ):
+                    network = None  # skip_existing: the values are there
                 if network is None:
                     what = f"precomputed {critic} values (no {critic}_value_network)"
                     value = _get(tensordict, value_key, what)
@@ -373,7 +478,7 @@ class DualGAE(ValueEstimatorBase):
             for critic in self.critics:
                 advantages[critic], targets[critic] = generalized_advantage_estimate(
                     self.gamma, self.lmbda, *values[critic], reward, done, terminated,
-                    time_dim=time_dim,
+                    time_dim=time_dim, vectorized=self.vectorized,
                 )  # fmt: skip
             if len(self.critics) == 2:
                 beta = self.current_beta(advantages["oracle"], advantages["standard"])
@@ -385,6 +490,8 @@ class DualGAE(ValueEstimatorBase):
                 advantage = advantages[critic]
                 # The single-critic baselines: only V(h) is beta = 1, only V(h, s) is beta = 0.
                 beta = torch.full_like(advantage, 1.0 if critic == "standard" else 0.0)
+            if self.average_gae:
+                advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
 
         tensordict.set(keys.advantage, advantage)
         tensordict.set(keys.dual_beta, beta)
@@ -392,3 +499,75 @@ class DualGAE(ValueEstimatorBase):
             tensordict.set(getattr(keys, f"{critic}_advantage"), advantages[critic])
             tensordict.set(getattr(keys, f"{critic}_value_target"), targets[critic])
         return tensordict
+
+    def _check_params(self, params: object, target_params: object) -> None:
+        """Refuse a TorchRL loss's ``params``: it would leave one critic untrained."""
+        ours = params is _NOT_GIVEN or (
+            params is not None and set(params.keys()) <= set(self.critics)
+        )
+        if not ours:
+            raise ValueError(
+                "DualGAE was called as the value estimator of a TorchRL loss (it passed "
+                "params=): that loss owns and trains one critic, and DualGAE's other critic "
+                "would never be trained. Use torchrl_dcrl.DualCriticPPOLoss or "
+                "DualCriticA2CLoss, which train both; or run DualGAE on the batch ahead of the "
+                "TorchRL loss and train the oracle critic with your own term (docs/torchrl.md, "
+                "'DualGAE ahead of a TorchRL loss')"
+            )
+        if target_params is not _NOT_GIVEN and target_params is not None:
+            raise ValueError("DualGAE has no target networks: pass no target_params")
+
+    def _with_params(
+        self, params: TensorDictBase, tensordict: TensorDictBase, time_dim: int | None
+    ) -> TensorDictBase:
+        """:meth:`forward` with each critic's ``params`` put in place by ``to_module``."""
+        swapped = []
+        try:
+            for critic in self.critics:
+                network = self.network(critic)
+                if critic in params.keys() and network is not None:
+                    own = params[critic].to_module(network, return_swap=True)
+                    swapped.append((own, network))
+            return self.forward(tensordict, time_dim=time_dim)
+        finally:  # each critic's own parameters back in place
+            for own, network in reversed(swapped):
+                own.to_module(network)
+
+    def value_estimate(
+        self,
+        tensordict: TensorDictBase,
+        target_params: TensorDictBase | None = None,
+        next_value: torch.Tensor | None = None,
+        *,
+        critic: str | None = None,
+        **kwargs: object,
+    ) -> torch.Tensor:
+        """The lambda-return of one critic (TorchRL's ``value_estimate``), ``tensordict`` untouched.
+
+        Args:
+            tensordict: ``[*B, T]`` data, as for :meth:`forward`.
+            target_params: refused (DualGAE has no target networks).
+            next_value: refused: each critic's next values come from its network or entries.
+            critic: ``"oracle"`` or ``"standard"``; may be left out when there is one critic.
+            **kwargs: passed to :meth:`forward` (``time_dim``).
+
+        Raises:
+            ValueError: two critics and no ``critic``, or an unsupported argument.
+        """
+        if next_value is not None:
+            raise ValueError(
+                "DualGAE.value_estimate takes no next_value: each critic's next values come "
+                "from its network (or its ('next', <value key>) entry)"
+            )
+        if critic is None:
+            if len(self.critics) != 1:
+                raise ValueError(
+                    f"DualGAE.value_estimate: this estimator has the critics {self.critics}, "
+                    "so say whose lambda-return: critic='oracle' or critic='standard'"
+                )
+            (critic,) = self.critics
+        if critic not in self.critics:
+            raise ValueError(f"critic must be one of {self.critics}, got {critic!r}")
+        self._check_params(_NOT_GIVEN, target_params)
+        out = self.forward(tensordict.copy(), **kwargs)
+        return out.get(getattr(self.tensor_keys, f"{critic}_value_target"))
