@@ -11,6 +11,7 @@ import torch
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, GymWrapper, TransformedEnv
 from torchrl.objectives.utils import ValueEstimators
+from torchrl.objectives.value import GAE
 
 from torchrl_dcrl import DualCriticLoss, DualGAE
 from torchrl_dcrl.envs import EnvError, PrivilegedState, make_env
@@ -132,7 +133,7 @@ def test_flat_minibatches_of_frames_raise_and_whole_slices_run():
     batch = record(batch)
     with torch.no_grad():
         loss.value_estimator(batch)
-    with pytest.raises(ValueError, match=r"batch_size \[16\].*whole slices"):
+    with pytest.raises(ValueError, match=r"batch_size \[16\].*whole slices.*SliceSampler"):
         loss(batch.reshape(-1)[torch.randperm(64)[:16]])  # TorchRL's PPO-tutorial minibatch
     with pytest.raises(ValueError, match=r"batch_size \[64, 1\]"):
         loss(batch.reshape(-1, 1))
@@ -170,12 +171,18 @@ def test_dual_gae_refuses_a_flattened_batch_of_recurrent_critics():
         loss.value_estimator(record(batch).reshape(-1))
 
 
-def test_value_estimators_gae_is_an_alias_of_dual_gae_and_others_are_refused():
+def test_torchrl_one_critic_estimators_are_refused_by_name_and_dual_gae_is_built():
     loss, _, _ = _dcrl()
-    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.9, lmbda=0.8)
+    loss.make_value_estimator(DualGAE, gamma=0.9, lmbda=0.8)
     assert isinstance(loss.value_estimator, DualGAE) and loss.value_estimator.gamma == 0.9
-    with pytest.raises(ValueError, match="ValueEstimators.GAE"):
-        loss.make_value_estimator(ValueEstimators.TD0)
+    loss.make_value_estimator(gamma=0.8, lmbda=0.8)
+    assert loss.value_estimator.gamma == pytest.approx(0.8)
+    # no silent alias: TorchRL's one-critic estimators would leave one critic untrained
+    for value_type in (ValueEstimators.GAE, ValueEstimators.TD0, "gae", GAE):
+        with pytest.raises(ValueError, match=r"one-critic estimators.*make_value_estimator"):
+            loss.make_value_estimator(value_type)
+    with pytest.raises(ValueError, match="'GAE'"):
+        loss.make_value_estimator(GAE(gamma=0.9, lmbda=0.9, value_network=None))
 
 
 def test_recipe_defaults_compose_with_overrides():

@@ -8,6 +8,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Composite, TensorSpec
 from torchrl.modules import ProbabilisticActor  # noqa: F401  (the return type)
@@ -19,6 +20,7 @@ from torchrl_dcrl.modules.networks import (
     input_specs,
     policy_actor,
     policy_head,
+    refuse_privileged,
     state_encoder,
 )
 
@@ -65,6 +67,10 @@ class OracleGuidance(TensorDictModuleBase):
         out_keys: where the head's outputs go. Defaults to ``("logits",)``.
     """
 
+    #: the actor reads the state by design (through a mask whose keep-probability decays to 0):
+    #: the dual-critic losses' check that the actor reads no state exempts a module saying so
+    reads_state_by_design = True
+
     def __init__(
         self,
         features_key: str,
@@ -72,7 +78,7 @@ class OracleGuidance(TensorDictModuleBase):
         head: nn.Module,
         state_features: int,
         *,
-        state_key: str = STATE_KEY,
+        state_key: NestedKey = STATE_KEY,
         mask_key: str = "oracle_mask",
         out_keys: Sequence[str] = ("logits",),
     ) -> None:
@@ -122,15 +128,23 @@ def make_oracle_guiding_actor(
     name: str = "actor",
     encoder: Mapping[str, Any] | None = None,
     memory: str = "lstm",
+    state_key: NestedKey = STATE_KEY,
+    privileged_keys: Sequence[NestedKey] | None = None,
 ) -> ProbabilisticActor:
     """The Oracle Guiding actor: the recurrent actor plus masked state features.
 
     Its head writes the distribution's parameters of the action spec, as the plain actor's
     (:func:`~torchrl_dcrl.modules.networks.policy_head`): logits, or a Gaussian's ``loc`` and
-    ``scale`` for continuous actions.
+    ``scale`` for continuous actions. The state (``state_key``; an env's is
+    ``privileged_state_keys(env)``) enters through the mask only: the history part refuses
+    ``privileged_keys`` (by default ``[state_key]``) among ``observation_keys``, as
+    :func:`~torchrl_dcrl.modules.make_actor` does.
 
     Set the keep-probability with :func:`set_keep_probability` (e.g. from :class:`LinearDecay`
     each update); it starts at 1.
+
+    Raises:
+        ValueError: one of ``observation_keys`` is a privileged key.
 
     Examples:
         >>> import torch
@@ -140,12 +154,16 @@ def make_oracle_guiding_actor(
         >>> actor = make_oracle_guiding_actor(spec, OneHot(7))
         >>> set_keep_probability(actor, 0.0)
     """
+    privileged = [state_key] if privileged_keys is None else privileged_keys
+    refuse_privileged(observation_keys, privileged, "the Oracle Guiding actor's history")
     specs = input_specs(observation_spec, observation_keys)
     # built in this order (state encoder, head, history) so that a seed draws the weights the
     # same way as before continuous actions existed (tests/test_behaviour.py)
-    states = state_encoder(observation_spec, embedding, encoder)
+    states = state_encoder(observation_spec, embedding, encoder, state_key)
     head, keys = policy_head(action_spec, hidden + embedding)
-    guidance = OracleGuidance(f"{name}_features", states, head, embedding, out_keys=keys)
+    guidance = OracleGuidance(
+        f"{name}_features", states, head, embedding, state_key=state_key, out_keys=keys
+    )
     history = history_modules(name, specs, embedding, hidden, encoder, memory)
     return policy_actor([*history, guidance], action_spec)
 

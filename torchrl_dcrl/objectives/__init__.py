@@ -6,7 +6,7 @@ from torchrl_dcrl.objectives.functional import (
     dual_generalized_advantage_estimate,
     generalized_advantage_estimate,
 )
-from torchrl_dcrl.objectives.loss import DualCriticLoss
+from torchrl_dcrl.objectives.loss import DualCriticA2CLoss, DualCriticLoss, DualCriticPPOLoss
 from torchrl_dcrl.objectives.schedules import (
     AdaptiveBeta,
     BetaSchedule,
@@ -24,7 +24,9 @@ __all__ = [
     "CosineBeta",
     "LinearBeta",
     "DualAdvantage",
+    "DualCriticA2CLoss",
     "DualCriticLoss",
+    "DualCriticPPOLoss",
     "DualGAE",
     "critic_values",
     "dual_beta",

@@ -1,4 +1,10 @@
-"""``DualCriticLoss``: actor and two critics trained from the dual advantage (PPO or A2C)."""
+"""DCRL's losses: actor and two critics trained from the dual advantage (PPO or A2C).
+
+:class:`DualCriticPPOLoss` and :class:`DualCriticA2CLoss` follow TorchRL's ``ClipPPOLoss`` and
+``A2CLoss`` (their option names, ``loss_critic``, ``out_keys``); :class:`DualCriticLoss`, the
+class both derive from, takes ``objective="ppo"|"a2c"`` and keeps one loss term per critic
+(``loss_critic_oracle``, ``loss_critic_standard``), the names this library's recipes log.
+"""
 
 from __future__ import annotations
 
@@ -10,14 +16,19 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
-from torchrl.objectives.utils import ValueEstimators, distance_loss
-from torchrl.objectives.value import ValueEstimatorBase
+from torchrl.objectives.utils import distance_loss
 
+from torchrl_dcrl.keys import STATE_KEY
 from torchrl_dcrl.objectives.functional import check_unit_interval
 from torchrl_dcrl.objectives.schedules import BetaSchedule
-from torchrl_dcrl.objectives.value import CRITICS, DualGAE, recurrent_state_keys
+from torchrl_dcrl.objectives.value import (
+    CRITICS,
+    TORCHRL_KEY_ALIASES,
+    DualGAE,
+    recurrent_state_keys,
+)
 
-__all__ = ["DualCriticLoss"]
+__all__ = ["DualCriticA2CLoss", "DualCriticLoss", "DualCriticPPOLoss"]
 
 OBJECTIVES = ("ppo", "a2c")
 CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
@@ -59,10 +70,22 @@ class DualCriticLoss(LossModule):
         beta: weight of the standard advantage in [0, 1] (0.5 in the paper; 0 is UAAC).
         clip_beta: DCRL's clipping rule; ``False`` is the constant-beta ablation.
         objective: ``"ppo"`` or ``"a2c"``.
-        clip_epsilon: PPO's ratio clip.
+        clip_epsilon: PPO's ratio clip, a float or an asymmetric ``(low, high)`` pair (the
+            ratio is kept in ``[1 - low, 1 + high]``; then the buffers are
+            ``clip_epsilon_low`` and ``clip_epsilon_high``), as ``ClipPPOLoss`` takes it.
+        entropy_bonus: add the entropy term ``loss_entropy`` (``ClipPPOLoss``'s option).
         entropy_coeff: weight of the entropy bonus.
-        critic_coeff: weight of each critic's loss.
-        loss_critic_type: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
+        critic_coeff: weight of each critic's loss; None is the default, 0.5 (the paper's
+            value coefficient; TorchRL's default is 1.0).
+        loss_critic_type: ``"l2"`` (the paper's squared error; TorchRL's default is
+            ``"smooth_l1"``), ``"l1"`` or ``"smooth_l1"``.
+        clip_value: PPO's value clipping, as ``ClipPPOLoss``'s float ``clip_value``: each
+            critic's new value is kept within ``clip_value`` of the value the estimator
+            computed for the batch, and the larger of the clipped and unclipped errors is
+            taken; ``value_clip_fraction_<critic>`` reports the clipped share. None: off.
+        functional: must be False. The networks are plain submodules; to compute with other
+            parameters, put them in place with ``params.to_module(loss)``.
+        device: where the coefficient buffers live (the networks stay where they are).
         normalize_advantage: standardize the dual advantage over the batch.
         reduction: ``"mean"``, ``"sum"`` or ``"none"`` for the ``loss_*`` terms.
         min_sequence_length: with recurrent networks, the shortest time dimension a batch may
@@ -122,6 +145,8 @@ class DualCriticLoss(LossModule):
             reward: read under ``"next"``. Defaults to ``"reward"``.
             done: read under ``"next"``. Defaults to ``"done"``.
             terminated: read under ``"next"``. Defaults to ``"terminated"``.
+            state: the privileged state, which the critics may read and the actor must not
+                (checked when the loss is built and by ``set_keys``). Defaults to ``"state"``.
         """
 
         advantage: NestedKey = "advantage"
@@ -137,10 +162,17 @@ class DualCriticLoss(LossModule):
         reward: NestedKey = "reward"
         done: NestedKey = "done"
         terminated: NestedKey = "terminated"
+        state: NestedKey = STATE_KEY
 
     default_keys = _AcceptedKeys
     default_value_estimator = DualGAE
-    _schedulable_buffers = frozenset({"entropy_coeff", "critic_coeff", "clip_epsilon"})
+    _schedulable_buffers = frozenset(
+        {"entropy_coeff", "critic_coeff", "clip_epsilon", "clip_epsilon_low", "clip_epsilon_high"}
+    )
+    #: False: one loss term per critic (``loss_critic_oracle``, ``loss_critic_standard``);
+    #: True (TorchRL's layout): their sum ``loss_critic``, each critic's beside it, detached,
+    #: as ``critic_loss_oracle`` and ``critic_loss_standard``
+    torchrl_critic_terms = False
     # Keys shared with DualGAE, forwarded to it by set_keys.
     _estimator_keys = tuple(DualGAE._AcceptedKeys.__dataclass_fields__)
 
@@ -153,14 +185,18 @@ class DualCriticLoss(LossModule):
         beta: float | BetaSchedule = 0.5,
         clip_beta: bool = True,
         objective: Literal["ppo", "a2c"] = "ppo",
-        clip_epsilon: float = 0.2,
+        clip_epsilon: float | tuple[float, float] = 0.2,
+        entropy_bonus: bool = True,
         entropy_coeff: float = 0.01,
-        critic_coeff: float = 0.5,
+        critic_coeff: float | None = 0.5,
         loss_critic_type: str = "l2",
         normalize_advantage: bool = False,
         reduction: str = "mean",
         min_sequence_length: int = 2,
         samples_mc_entropy: int = 1,
+        clip_value: float | None = None,
+        functional: bool = False,
+        device: torch.device | str | None = None,
     ) -> None:
         if actor_network is None or not hasattr(actor_network, "get_dist"):
             raise TypeError(
@@ -179,8 +215,26 @@ class DualCriticLoss(LossModule):
             raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
         if not isinstance(beta, BetaSchedule):
             check_unit_interval("beta", beta)
-        if not clip_epsilon > 0:
-            raise ValueError(f"clip_epsilon must be > 0, got {clip_epsilon}")
+        if functional:
+            raise ValueError(
+                "DualCriticLoss(functional=True) is not supported: the networks are plain "
+                "submodules called with their own parameters; to compute with others, put "
+                "them in place with params.to_module(loss) (tensordict's TensorDict.to_module)"
+            )
+        asymmetric = isinstance(clip_epsilon, (tuple, list))
+        bounds = tuple(clip_epsilon) if asymmetric else (clip_epsilon,)
+        if len(bounds) not in (1, 2) or not all(
+            isinstance(b, (int, float)) and b > 0 for b in bounds
+        ):
+            raise ValueError(
+                f"clip_epsilon must be a float > 0 or a (low, high) pair, got {clip_epsilon}"
+            )
+        if asymmetric and bounds[0] >= 1:
+            raise ValueError(f"clip_epsilon's low bound must be < 1, got {bounds[0]}")
+        if critic_coeff is None:
+            critic_coeff = 0.5
+        if clip_value is not None and (isinstance(clip_value, bool) or not clip_value > 0):
+            raise ValueError(f"clip_value must be a float > 0 or None, got {clip_value!r}")
         if min_sequence_length < 1:
             raise ValueError(f"min_sequence_length must be >= 1, got {min_sequence_length}")
         if samples_mc_entropy < 1:
@@ -203,9 +257,71 @@ class DualCriticLoss(LossModule):
         self.reduction = reduction
         self._beta = beta
         self.clip_beta = clip_beta
-        self.register_coeff_buffer("clip_epsilon", clip_epsilon)
+        self.entropy_bonus = bool(entropy_bonus)
+        self.clip_value = clip_value
+        self._asymmetric_clip = asymmetric
+        if asymmetric:
+            self.register_coeff_buffer("clip_epsilon_low", float(bounds[0]))
+            self.register_coeff_buffer("clip_epsilon_high", float(bounds[1]))
+        else:
+            self.register_coeff_buffer("clip_epsilon", clip_epsilon)
         self.register_coeff_buffer("entropy_coeff", entropy_coeff)
         self.register_coeff_buffer("critic_coeff", critic_coeff)
+        if device is not None:
+            for name, buffer in list(self.named_buffers(recurse=False)):
+                setattr(self, name, buffer.to(device))
+        self._out_keys = None
+        self._check_actor_reads_no_state()
+
+    def _check_actor_reads_no_state(self) -> None:
+        """The actor must not read the privileged state (``set_keys(state=...)`` names it)."""
+        state = self.tensor_keys.state
+        # Oracle Guiding's actor reads the state by design, through a mask that decays to 0
+        guided = any(
+            getattr(m, "reads_state_by_design", False) for m in self.actor_network.modules()
+        )
+        if state in self.actor_network.in_keys and not guided:
+            raise ValueError(
+                f"the actor reads the privileged state {state!r} (its in_keys are "
+                f"{self.actor_network.in_keys}): a DCRL actor must act from the history alone; "
+                "build it without the state (torchrl_dcrl.modules.observation_keys(env) leaves "
+                "it out), or name the state's real key with set_keys(state=...)"
+            )
+
+    def main_critic(self) -> str:
+        """The critic TorchRL's one-critic names (``value``, ``value_target``) refer to."""
+        return "standard" if "standard" in self.critics else "oracle"
+
+    def set_keys(self, **kwargs: NestedKey) -> DualCriticLoss:
+        """Rename entries (forwarded to the value estimator); TorchRL's names are accepted.
+
+        ``value`` and ``value_target`` (``ClipPPOLoss``'s) rename the standard critic's entries,
+        the oracle critic's where it is the only one; ``state`` names the privileged state,
+        which the actor is checked not to read.
+
+        Raises:
+            ValueError: an unknown key, or an actor that reads the state newly named.
+        """
+        critic = self.main_critic()
+        for alias, name in TORCHRL_KEY_ALIASES.items():
+            if alias in kwargs:
+                kwargs[name.format(critic=critic)] = kwargs.pop(alias)
+        fields = list(self._AcceptedKeys.__dataclass_fields__)
+        unknown = [k for k in kwargs if k not in fields]
+        if unknown:  # TorchRL's own message prints every dataclass field in full
+            raise ValueError(
+                f"{type(self).__name__}.set_keys: {unknown} are not its keys; they are {fields} "
+                f"(and TorchRL's {list(TORCHRL_KEY_ALIASES)} for the {critic} critic)"
+            )
+        super().set_keys(**kwargs)
+        self._check_actor_reads_no_state()
+        return self
+
+    def _clip_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The log-ratio's bounds: ``log(1 - eps_low)`` and ``log(1 + eps_high)``."""
+        if self._asymmetric_clip:
+            return torch.log1p(-self.clip_epsilon_low), torch.log1p(self.clip_epsilon_high)
+        return torch.log1p(-self.clip_epsilon), torch.log1p(self.clip_epsilon)
 
     @property
     def functional(self) -> bool:
@@ -239,32 +355,53 @@ class DualCriticLoss(LossModule):
 
     @property
     def out_keys(self) -> list[str]:
-        """The loss terms and diagnostics ``forward`` returns."""
-        out = ["loss_objective", "loss_entropy", "entropy", "beta_applied_fraction", "beta_mean"]
+        """The loss terms and diagnostics ``forward`` returns (settable, as TorchRL's losses').
+
+        ``select_out_keys(*keys)`` (tensordict's) keeps only those in the output.
+        """
+        if self._out_keys is not None:
+            return self._out_keys
+        out = ["loss_objective"]
+        if self.entropy_bonus:
+            out.append("loss_entropy")
+        out += ["entropy", "beta_applied_fraction", "beta_mean"]
         if len(self.critics) == 2:
             out.append("beta")
+        if self.torchrl_critic_terms:
+            out.append("loss_critic")
         for critic in self.critics:
-            out += [f"loss_critic_{critic}", f"explained_variance_{critic}"]
+            term = "critic_loss" if self.torchrl_critic_terms else "loss_critic"
+            out += [f"{term}_{critic}", f"explained_variance_{critic}"]
+            if self.clip_value is not None:
+                out.append(f"value_clip_fraction_{critic}")
         if self.objective == "ppo":
             out += ["clip_fraction", "kl_approx"]
         return out
+
+    @out_keys.setter
+    def out_keys(self, values: list[str] | None) -> None:
+        self._out_keys = None if values is None else list(values)
 
     def make_value_estimator(self, value_type=None, **hyperparams) -> DualCriticLoss:
         """Build the value estimator: a :class:`DualGAE` over this loss's critics by default.
 
         Args:
-            value_type: None, ``DualGAE`` or ``ValueEstimators.GAE`` (TorchRL's name, an alias
-                here) to build a DualGAE from ``hyperparams`` (defaults:
+            value_type: None or ``DualGAE`` to build a DualGAE from ``hyperparams`` (defaults:
                 ``gamma=0.99, lmbda=0.95`` and the loss's ``beta`` and ``clip_beta``), or a
-                ready :class:`~torchrl.objectives.value.ValueEstimatorBase` instance.
+                ready :class:`DualGAE` instance. TorchRL's one-critic estimators
+                (``ValueEstimators.GAE``, ``"gae"``, ``GAE``, ``TDLambda``, ...) are refused:
+                they would train one critic of two.
             **hyperparams: passed to :class:`DualGAE`.
 
         Returns:
             self.
+
+        Raises:
+            ValueError: a value type other than DualGAE, named with the fix.
         """
-        if isinstance(value_type, ValueEstimatorBase):
+        if isinstance(value_type, DualGAE):
             self._value_estimator = value_type
-        elif value_type in (None, DualGAE, ValueEstimators.GAE):  # GAE: what a TorchRL user types
+        elif value_type in (None, DualGAE):
             hyperparams = {
                 "gamma": 0.99,
                 "lmbda": 0.95,
@@ -274,9 +411,14 @@ class DualCriticLoss(LossModule):
             }
             self._value_estimator = DualGAE.for_loss(self, **hyperparams)
         else:
+            name = getattr(value_type, "name", None) or getattr(value_type, "__name__", None)
+            name = name or type(value_type).__name__
             raise ValueError(
-                "DualCriticLoss supports DualGAE (or ValueEstimators.GAE, its alias) or an "
-                f"estimator instance, got {value_type!r}"
+                f"{type(self).__name__} computes its advantage with DualGAE (each critic's GAE "
+                f"and the dual advantage), got {name!r}: TorchRL's one-critic estimators "
+                "(ValueEstimators.GAE, 'gae', GAE, TDLambda) would leave one critic without its "
+                "target. Use make_value_estimator(DualGAE, gamma=..., lmbda=...), or "
+                "make_value_estimator(gamma=..., lmbda=...), or pass a DualGAE instance"
             )
         self.value_type = type(self._value_estimator)
         self._forward_value_estimator_keys()
@@ -308,8 +450,22 @@ class DualCriticLoss(LossModule):
                 f"{network.out_keys}"
             )
         target = target.detach()
-        loss = self.critic_coeff * distance_loss(target, value, self.loss_critic_type)
-        return loss, explained_variance(value.detach(), target)
+        loss = distance_loss(target, value, self.loss_critic_type)
+        clip_fraction = None
+        if self.clip_value is not None:
+            old = tensordict.get(value_key, None)
+            if old is None:
+                raise KeyError(
+                    f"clip_value needs the {critic} critic's value of the batch under "
+                    f"{value_key!r} (DualGAE writes it when it runs the critic)"
+                )
+            old = old.detach()
+            moved = value - old
+            clipped = old + moved.clamp(-self.clip_value, self.clip_value)
+            loss = torch.maximum(loss, distance_loss(target, clipped, self.loss_critic_type))
+            clip_fraction = (moved.detach().abs() > self.clip_value).float().mean()
+        loss = self.critic_coeff * loss
+        return loss, explained_variance(value.detach(), target), clip_fraction
 
     def entropy(self, dist: torch.distributions.Distribution) -> torch.Tensor:
         """The policy's entropy per step: closed form where ``dist`` has one, else estimated.
@@ -330,6 +486,17 @@ class DualCriticLoss(LossModule):
         if not recurrent:
             return
         shape = list(tensordict.batch_size)
+        if len(shape) == 1 and shape[0] >= self.min_sequence_length:
+            raise ValueError(
+                f"DualCriticLoss: batch_size {shape} is flat, but the {', '.join(recurrent)} are "
+                "recurrent and need [B, T] minibatches of whole slices. A TorchRL SliceSampler "
+                "returns its slices flattened, one after another: reshape the sample before "
+                "the loss, sample.reshape(-1, slice_len) (the sampler's slice_len, with "
+                "strict_length=True so that every slice is whole). Frames drawn from "
+                "batch.reshape(-1) are no sequences at all: sample slices instead (a "
+                "TensorDictReplayBuffer over batch.reshape(-1, T), as "
+                "torchrl_dcrl.training.slice_buffer does)"
+            )
         if len(shape) < 2 or shape[-1] < self.min_sequence_length:
             raise ValueError(
                 f"DualCriticLoss: batch_size {shape} is not [B, T] sequences of at least "
@@ -406,8 +573,7 @@ class DualCriticLoss(LossModule):
                     f"{keys.sample_log_prob!r}; the actor writes it with return_log_prob=True"
                 )
             log_weight = log_prob - prev_log_prob.detach().reshape(log_prob.shape)
-            bounds = (torch.log1p(-self.clip_epsilon), torch.log1p(self.clip_epsilon))
-            clipped_log_weight = log_weight.clamp(*bounds)
+            clipped_log_weight = log_weight.clamp(*self._clip_bounds())
             gain = torch.minimum(log_weight.exp() * advantage, clipped_log_weight.exp() * advantage)
             out["loss_objective"] = -gain
             with torch.no_grad():
@@ -417,7 +583,8 @@ class DualCriticLoss(LossModule):
             out["loss_objective"] = -(log_prob * advantage)
 
         entropy = self.entropy(dist).unsqueeze(-1)
-        out["loss_entropy"] = -self.entropy_coeff * entropy
+        if self.entropy_bonus:
+            out["loss_entropy"] = -self.entropy_coeff * entropy
         out["entropy"] = entropy.detach().mean()
         beta = tensordict.get(keys.dual_beta, None)
         if beta is not None:
@@ -426,15 +593,173 @@ class DualCriticLoss(LossModule):
         base = getattr(getattr(self, "_value_estimator", None), "beta", None)
         if isinstance(base, torch.Tensor) and len(self.critics) == 2:
             out["beta"] = base.detach().float().clone()  # the base beta in use, before the clip
+        critic_losses = {}
         for critic in self.critics:
-            loss, ev = self._critic_loss(critic, tensordict)
-            out[f"loss_critic_{critic}"] = loss
+            loss, ev, clip_fraction = self._critic_loss(critic, tensordict)
+            critic_losses[critic] = loss
             out[f"explained_variance_{critic}"] = ev
+            if clip_fraction is not None:
+                out[f"value_clip_fraction_{critic}"] = clip_fraction
+        if self.torchrl_critic_terms:
+            out["loss_critic"] = sum(critic_losses.values())
+            for critic, loss in critic_losses.items():
+                reduced = self._reduce_loss(loss, tensordict).detach()
+                out[f"critic_loss_{critic}"] = reduced.squeeze(-1) if reduced.ndim else reduced
+        else:
+            for critic, loss in critic_losses.items():
+                out[f"loss_critic_{critic}"] = loss
 
-        return out.named_apply(
+        out = out.named_apply(
             lambda name, value: (
                 self._reduce_loss(value, tensordict).squeeze(-1)
                 if name.startswith("loss_")
                 else value
             )
         )
+        if self._out_keys is not None:
+            out = out.select(*self._out_keys, strict=False)
+        return out
+
+
+_EXAMPLE_DATA = """
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import TensorDictModule
+        >>> from torch import nn
+        >>> from torchrl.modules import OneHotCategorical, ProbabilisticActor
+        >>> actor = ProbabilisticActor(
+        ...     TensorDictModule(nn.Linear(3, 2), ["observation"], ["logits"]),
+        ...     in_keys=["logits"], distribution_class=OneHotCategorical, return_log_prob=True)
+        >>> oracle = TensorDictModule(nn.Linear(5, 1), ["state"], ["oracle_value"])
+        >>> standard = TensorDictModule(nn.Linear(3, 1), ["observation"], ["standard_value"])
+        >>> B, T = 4, 8
+        >>> data = TensorDict({"observation": torch.randn(B, T, 3), "state": torch.randn(B, T, 5),
+        ...     "next": {"observation": torch.randn(B, T, 3), "state": torch.randn(B, T, 5),
+        ...              "reward": torch.randn(B, T, 1),
+        ...              "done": torch.zeros(B, T, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(B, T, 1, dtype=torch.bool)}}, [B, T])
+        >>> with torch.no_grad():
+        ...     data = actor(data)"""
+
+
+class DualCriticPPOLoss(DualCriticLoss):
+    """DCRL with PPO's clipped surrogate, in the shape of TorchRL's ``ClipPPOLoss``.
+
+    ``L = -min(r A_dual, clip(r, 1 - eps, 1 + eps) A_dual) - c_ent H(pi) + loss_critic`` with
+    ``loss_critic = c_v (L_orc + L_std)``, each critic regressing on its own lambda-return and
+    the dual advantage ``A_dual = (1 - beta_t) A_orc + beta_t A_std`` (eq. 3-7 of
+    docs/algorithm.md) from a :class:`~torchrl_dcrl.DualGAE` run on the batch when
+    ``advantage`` is absent. The output holds ``loss_objective``, ``loss_entropy`` and
+    ``loss_critic`` (sum the ``loss_*`` terms to train, as with ``ClipPPOLoss``), each
+    critic's term beside them detached (``critic_loss_oracle``, ``critic_loss_standard``),
+    and diagnostics (``entropy``, ``clip_fraction``, ``kl_approx``,
+    ``explained_variance_<critic>``, ``beta_applied_fraction``, ``beta_mean``).
+
+    Where it differs from ``ClipPPOLoss``, on purpose: the defaults are the paper's
+    (``loss_critic_type="l2"``, ``critic_coeff=0.5``; TorchRL's are ``"smooth_l1"`` and 1.0);
+    the networks are plain submodules (``functional=False`` only: put other parameters in
+    place with ``params.to_module(loss)``); the next values at episode starts and
+    truncations of recurrent critics are bootstrapped from the memory recorded after each
+    step (:func:`~torchrl_dcrl.objectives.value.critic_values`), where TorchRL's
+    ``GAE.for_recurrent`` outside recurrent mode is off at the ``is_init`` steps; the loss
+    compiles as one graph (``torch.compile(fullgraph=True)``) for feed-forward networks.
+    Every other option has ``ClipPPOLoss``'s name and meaning; see :class:`DualCriticLoss`
+    for each.
+
+    Reference: Li, Zhao, Wei, Xing, Xiang, "Dual Critic Reinforcement Learning under Partial
+    Observability", NeurIPS 2024.
+
+    Args:
+        actor_network: a probabilistic actor (``get_dist``) that reads no privileged state.
+        oracle_critic_network: ``V(h, s)`` (or ``V(s)``) writing ``oracle_value``, or None.
+        standard_critic_network: ``V(h)`` writing ``standard_value``, or None.
+
+    Keyword Args:
+        beta (float or BetaSchedule): weight of the standard advantage, 0.5 (0 is UAAC).
+        clip_beta (bool): DCRL's clip (``beta_t = 0`` where ``A_std <= 0``).
+        clip_epsilon (float or (float, float)): the ratio clip, 0.2.
+        entropy_bonus (bool): add ``loss_entropy``.
+        entropy_coeff (float): 0.01.
+        critic_coeff (float or None): 0.5 (None: the same).
+        loss_critic_type (str): ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
+        normalize_advantage (bool): standardize the dual advantage over the batch.
+        clip_value (float or None): PPO's value clip per critic.
+        reduction (str): ``"mean"``, ``"sum"`` or ``"none"``.
+        functional (bool): must be False.
+        device: where the coefficient buffers live.
+        min_sequence_length (int): the shortest ``T`` a batch of recurrent networks may have.
+        samples_mc_entropy (int): samples of the entropy estimate where it has no closed form.
+
+    Examples:{example}
+        >>> loss = DualCriticPPOLoss(actor, oracle, standard, beta=0.5)
+        >>> out = loss(data)
+        >>> sorted(k for k in out.keys() if k.startswith("loss_"))
+        ['loss_critic', 'loss_entropy', 'loss_objective']
+        >>> sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+        >>> _ = loss.select_out_keys("loss_objective", "loss_critic")
+        >>> sorted(loss(data).keys())
+        ['loss_critic', 'loss_objective']
+    """
+
+    torchrl_critic_terms = True
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        oracle_critic_network: TensorDictModuleBase | None = None,
+        standard_critic_network: TensorDictModuleBase | None = None,
+        **kwargs: object,
+    ) -> None:
+        if "objective" in kwargs:
+            raise TypeError("DualCriticPPOLoss takes no objective (it is PPO): use DualCriticLoss")
+        super().__init__(
+            actor_network, oracle_critic_network, standard_critic_network, objective="ppo", **kwargs
+        )
+
+
+class DualCriticA2CLoss(DualCriticLoss):
+    """DCRL with the A2C policy gradient, in the shape of TorchRL's ``A2CLoss``.
+
+    ``L = -A_dual log pi(a | h) - c_ent H(pi) + loss_critic``, ``loss_critic = c_v (L_orc +
+    L_std)`` (eq. 6 of docs/algorithm.md), the paper's A2C; everything else as
+    :class:`DualCriticPPOLoss` (``clip_epsilon`` is not used). The output holds
+    ``loss_objective``, ``loss_entropy``, ``loss_critic``, each critic's term beside them
+    detached, and diagnostics.
+
+    Reference: Li, Zhao, Wei, Xing, Xiang, "Dual Critic Reinforcement Learning under Partial
+    Observability", NeurIPS 2024.
+
+    Args:
+        actor_network: a probabilistic actor (``get_dist``) that reads no privileged state.
+        oracle_critic_network: ``V(h, s)`` (or ``V(s)``) writing ``oracle_value``, or None.
+        standard_critic_network: ``V(h)`` writing ``standard_value``, or None.
+
+    Keyword Args:
+        beta, clip_beta, entropy_bonus, entropy_coeff, critic_coeff, loss_critic_type,
+        normalize_advantage, clip_value, reduction, functional, device, min_sequence_length,
+        samples_mc_entropy: as :class:`DualCriticPPOLoss`.
+
+    Examples:{example}
+        >>> loss = DualCriticA2CLoss(actor, oracle, standard, entropy_bonus=False)
+        >>> sorted(k for k in loss(data).keys() if k.startswith("loss_"))
+        ['loss_critic', 'loss_objective']
+    """
+
+    torchrl_critic_terms = True
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        oracle_critic_network: TensorDictModuleBase | None = None,
+        standard_critic_network: TensorDictModuleBase | None = None,
+        **kwargs: object,
+    ) -> None:
+        if "objective" in kwargs:
+            raise TypeError("DualCriticA2CLoss takes no objective (it is A2C): use DualCriticLoss")
+        super().__init__(
+            actor_network, oracle_critic_network, standard_critic_network, objective="a2c", **kwargs
+        )
+
+
+DualCriticPPOLoss.__doc__ = DualCriticPPOLoss.__doc__.replace("{example}", _EXAMPLE_DATA)
+DualCriticA2CLoss.__doc__ = DualCriticA2CLoss.__doc__.replace("{example}", _EXAMPLE_DATA)
