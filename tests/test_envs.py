@@ -439,3 +439,80 @@ def test_the_bookkeeping_the_env_check_names_is_the_bookkeeping_every_layer_skip
 
     assert set(BOOKKEEPING) == set(BOOKKEEPING_KEYS)
     assert set(NOT_OBSERVATIONS) == {*BOOKKEEPING_KEYS, STATE_KEY}
+
+
+def _renamed_cartpole(num_envs, seed):
+    """CartPole observing positions only, its full state privileged under "priv"."""
+    from torchrl.envs import Compose, InitTracker, RewardSum, StepCounter
+
+    vector = gym.vector.SyncVectorEnv(
+        [lambda: PositionsOnly(gym.make("CartPole-v1"))] * num_envs,
+        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+    )
+    env = TransformedEnv(
+        GymWrapper(vector),
+        Compose(
+            PrivilegedState(
+                lambda sim: np.stack([e.unwrapped.state for e in sim.envs]),
+                spec=Unbounded(shape=(4,), dtype=torch.float32),
+                state_key="priv",
+            ),
+            InitTracker(),
+            StepCounter(),
+            RewardSum(),
+        ),
+    )
+    env.set_seed(seed)
+    return env
+
+
+def test_a_renamed_state_is_checked_and_removed_by_its_name():
+    from torchrl_dcrl.envs import check_env
+    from torchrl_dcrl.modules import make_actor, observation_keys
+    from torchrl_dcrl.training.evaluation import deployment_env
+
+    env = check_env(_renamed_cartpole(2, 0), num_envs=2)  # the critics' state is there
+    actor = make_actor(env.observation_spec, env.action_spec, observation_keys(env))
+    deploy = deployment_env(actor, env=_renamed_cartpole, num_envs=2, seed=1)
+    assert "priv" not in deploy.observation_spec.keys() and "priv" not in deploy.reset().keys()
+    env.append_transform(RemovePrivilegedState(state_key="priv"))
+    check_env_specs(env)
+    assert "priv" not in env.observation_spec.keys() and "priv" not in env.rollout(5).keys(True)
+
+
+def test_a_renamed_state_trains_dcrl_exports_and_deploys_without_it(tmp_path):
+    from torchrl.envs import ExplorationType, set_exploration_type
+
+    from torchrl_dcrl.deploy import export_actor, load_actor
+    from torchrl_dcrl.training import TrainConfig, build_agent, ppo_defaults, train
+    from torchrl_dcrl.training.evaluation import deployment_env, load_trained_actor
+    from torchrl_dcrl.training.plotting import read_scalar
+
+    config = TrainConfig(
+        **ppo_defaults(num_envs=4, steps_per_env=16, sequence_length=8, minibatch_size=32,
+                       epochs=1),
+        algo="dcrl", total_frames=128, hidden_size=16, eval_episodes=0,
+        progress=False, threads=1, log_dir=str(tmp_path / "run"),
+    )  # fmt: skip
+    agent = build_agent(config, _renamed_cartpole)
+    assert "priv" in agent.oracle_critic.in_keys and "priv" not in agent.actor.in_keys
+    assert "priv" not in agent.standard_critic.in_keys
+    assert train(config, env=_renamed_cartpole)["frames"] == 128
+    scalars = tmp_path / "run" / "metrics" / "scalars"
+    for loss in ("loss_critic_oracle", "loss_critic_standard", "loss_objective"):
+        steps, values = read_scalar(scalars, f"train/{loss}")
+        assert len(steps) == 2 and np.isfinite(values).all()
+    actor, _, _ = load_trained_actor(str(tmp_path / "run"), env=_renamed_cartpole)
+    env = deployment_env(actor, env=_renamed_cartpole, num_envs=3, seed=1)
+    assert "priv" not in env.observation_spec.keys() and "priv" not in env.reset().keys(True)
+    deployed = load_actor(export_actor(actor, tmp_path / "actor.pt2", env.reset()))
+    assert deployed.observation_keys == ["observation"]
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(20, actor, break_when_any_done=False)
+    assert "priv" not in rollout.keys(True)
+    deployed.reset()
+    for t in range(rollout.shape[1]):
+        step = rollout[:, t].select("observation", "is_init").clone()
+        assert torch.equal(deployed(step)["action"], rollout[:, t]["action"].long())
+    deployed.reset()
+    assert "priv" not in env.rollout(20, deployed, break_when_any_done=False).keys(True)

@@ -257,3 +257,87 @@ def test_a_categorical_action_spec_gets_a_categorical_actor_that_samples_indices
         action = actor(td)["action"]
     assert action.shape == (64,) and action.dtype == torch.int64
     assert 1 < len(action.unique()) and action.max() < 5  # near-uniform: several actions drawn
+
+
+def renamed_cartpole(num_envs=2):
+    """A CartPole whose privileged state is written under "priv", not "state"."""
+    import gymnasium as gym
+    import numpy as np
+    from torchrl.data import Unbounded
+    from torchrl.envs import (
+        Compose,
+        GymWrapper,
+        InitTracker,
+        RewardSum,
+        StepCounter,
+        TransformedEnv,
+    )
+
+    from torchrl_dcrl.envs import PrivilegedState
+
+    vector = gym.vector.SyncVectorEnv(
+        [lambda: gym.make("CartPole-v1")] * num_envs,
+        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+    )
+    privileged = PrivilegedState(
+        lambda sim: np.stack([e.unwrapped.state for e in sim.envs]),
+        spec=Unbounded(shape=(4,), dtype=torch.float32),
+        state_key="priv",
+    )
+    env = TransformedEnv(
+        GymWrapper(vector), Compose(privileged, InitTracker(), StepCounter(), RewardSum())
+    )
+    # a further TransformedEnv around it: the key is found down the chain
+    return TransformedEnv(env, Compose(), auto_unwrap=False)
+
+
+def test_observation_keys_leave_out_a_renamed_privileged_state():
+    env = renamed_cartpole()
+    assert observation_keys(env) == ["observation"]
+    from torchrl_dcrl.keys import privileged_state_keys
+
+    assert privileged_state_keys(env) == ["priv"]
+    # "state" is not privileged in this env: an observation of that name stays one
+    from torchrl.envs import RenameTransform
+
+    env.append_transform(RenameTransform(["observation"], ["state"], create_copy=True))
+    assert privileged_state_keys(env) == ["priv"]
+    assert observation_keys(env) == ["observation", "state"]
+    env.append_transform(RemovePrivilegedState("priv"))
+    assert privileged_state_keys(env) == [] and "priv" not in env.observation_spec.keys()
+
+
+def test_actors_and_the_history_critic_refuse_a_privileged_key():
+    # the default privileged key is refused without being named
+    minigrid = make_env("MiniGrid-Empty-5x5-v0", num_envs=1)
+    with pytest.raises(ValueError, match="the actor must not read the privileged state 'state'"):
+        make_actor(minigrid.observation_spec, minigrid.action_spec, ["observation", "state"])
+    from torchrl_dcrl.keys import privileged_state_keys
+
+    env = renamed_cartpole()
+    spec, privileged = env.observation_spec, privileged_state_keys(env)
+    keys = ["observation", "priv"]
+    with pytest.raises(ValueError, match="the actor must not read the privileged state 'priv'"):
+        make_actor(spec, env.action_spec, keys, privileged_keys=privileged)
+    with pytest.raises(ValueError, match="standard critic .* 'priv'.*observation_keys\\(env\\)"):
+        make_history_critic(spec, keys, privileged_keys=privileged)
+    with pytest.raises(ValueError, match="Oracle Guiding .* 'priv'"):
+        make_oracle_guiding_actor(spec, env.action_spec, keys, state_key="priv")
+
+
+def test_critic_factories_read_a_renamed_state():
+    env = renamed_cartpole()
+    spec, keys = env.observation_spec, observation_keys(env)
+    actor = make_actor(spec, env.action_spec, keys, privileged_keys=["priv"])
+    oracle = make_oracle_critic(spec, keys, state_key="priv")
+    state_critic = make_state_critic(spec, state_key="priv", value_key="standard_value")
+    guided = make_oracle_guiding_actor(spec, env.action_spec, keys, state_key="priv", name="g")
+    assert "priv" in oracle.in_keys and "state" not in oracle.in_keys
+    assert state_critic.in_keys == ["priv"] and "priv" in guided.in_keys
+    env.append_transform(recurrent_primers(collector_policy(actor, oracle, guided)))
+    td = guided(actor(env.reset()))
+    assert oracle(td)["oracle_value"].shape == (2, 1)
+    assert state_critic(td)["standard_value"].shape == (2, 1)
+    set_keep_probability(guided, 1.0)
+    with pytest.raises(KeyError, match="'priv'"):  # reading the state, it wants "priv" itself
+        guided(td.exclude("priv"))

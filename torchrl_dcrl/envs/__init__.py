@@ -9,6 +9,7 @@ from torchrl_dcrl.envs.transforms import (
     simulator_of,
 )
 from torchrl_dcrl.envs.vector import batched_privileged_env
+from torchrl_dcrl.keys import privileged_state_keys
 
 __all__ = [
     "STATE_KEY",
@@ -19,6 +20,7 @@ __all__ = [
     "check_env",
     "control_task",
     "make_env",
+    "privileged_state_keys",
     "simulator_of",
     "success_threshold",
 ]

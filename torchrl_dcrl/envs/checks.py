@@ -8,7 +8,7 @@ from torch import nn
 from torchrl.envs import EnvBase
 from torchrl.modules.utils import get_primers_from_module
 
-from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
+from torchrl_dcrl.keys import STATE_KEY, observation_keys_of, privileged_state_keys
 
 __all__ = ["EnvError", "check_env", "missing_primers", "unknown_id"]
 
@@ -49,13 +49,15 @@ def check_env(
     """Check that ``env`` has what the loop reads; raise one error listing every fix.
 
     The loop needs a batched TorchRL env (``batch_size == [num_envs]``) with at least one
-    observation the policy may read, ``state`` when a critic reads it, ``is_init``,
-    ``episode_reward`` and ``step_count`` (the transforms :func:`~torchrl_dcrl.envs.make_env`
-    adds), and, when ``policy`` is given, the primers of its recurrent states.
+    observation the policy may read, a privileged state when a critic reads it (``state``, or
+    its ``PrivilegedState``'s ``state_key``: :func:`~torchrl_dcrl.keys.privileged_state_keys`),
+    ``is_init``, ``episode_reward`` and ``step_count`` (the transforms
+    :func:`~torchrl_dcrl.envs.make_env` adds), and, when ``policy`` is given, the primers of
+    its recurrent states.
 
     Args:
         env: the env to check.
-        needs_state: whether a network reads the privileged ``state``.
+        needs_state: whether a network reads the privileged state.
         num_envs: the batch size the env must have, if known.
         policy: the policy that will act in it (its recurrent states must be primed).
         name: how the message names the env.
@@ -84,11 +86,12 @@ def check_env(
             "gymnasium.vector.SyncVectorEnv in a GymWrapper)"
         )
     keys = set(env.observation_spec.keys(True, True))
-    if not observation_keys_of(env.observation_spec):
+    privileged = privileged_state_keys(env)
+    if not observation_keys_of(env.observation_spec, privileged):
         problems.append(
             f"no observation the policy may read (its entries: {sorted(map(str, keys))})"
         )
-    if needs_state and STATE_KEY not in keys:
+    if needs_state and not privileged:
         problems.append(
             f"no {STATE_KEY!r} entry for the critics: add torchrl_dcrl.envs.PrivilegedState(...) "
             "to its transforms (docs/envs.md, 'Bring your own environment')"

@@ -25,7 +25,10 @@ class PrivilegedState(Transform):
     """Expose the privileged (full) state of a simulator under ``"state"``, next to ``observation``.
 
     The state is written on reset and on every step, and the observation spec gains its entry,
-    so ``check_env_specs`` passes and collectors record it like any observation. It comes from
+    so ``check_env_specs`` passes and collectors record it like any observation. Its key
+    (``state_key``) travels with the env: the transform declares it in ``privileged_keys``,
+    which :func:`~torchrl_dcrl.keys.privileged_state_keys` reads off the env's transforms, so
+    ``observation_keys(env)`` leaves it out and the library's critics read it. It comes from
     one of three sources:
 
     * a key of the env's outputs (``source="full_grid"``): an entry of the wrapped env's
@@ -38,7 +41,8 @@ class PrivilegedState(Transform):
 
     Args:
         source: an output key of the env, or a callable on the simulator.
-        state_key: where to write the state. Defaults to ``"state"``.
+        state_key: where to write the state. Defaults to ``"state"``; name it otherwise when
+            the env already has an observation called ``"state"``.
         spec: the state's spec (required for a callable source).
 
     Raises:
@@ -58,6 +62,14 @@ class PrivilegedState(Transform):
         >>> td = env.reset()
         >>> td["state"].shape
         torch.Size([4])
+        >>> from torchrl_dcrl.keys import privileged_state_keys
+        >>> env = TransformedEnv(
+        ...     GymWrapper(gym.make("CartPole-v1")),
+        ...     PrivilegedState(lambda sim: torch.as_tensor(sim.unwrapped.state), state_key="priv",
+        ...                     spec=Unbounded(shape=(4,), dtype=torch.float64)),
+        ... )
+        >>> privileged_state_keys(env)
+        ['priv']
     """
 
     def __init__(
@@ -77,6 +89,11 @@ class PrivilegedState(Transform):
         self.source = source
         self.state_key = state_key
         self.state_spec = spec
+
+    @property
+    def privileged_keys(self) -> list[NestedKey]:
+        """The entries this transform writes that no policy may read: ``[state_key]``."""
+        return [self.state_key]
 
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self._callable:
@@ -133,6 +150,9 @@ class RemovePrivilegedState(ExcludeTransform):
 
     After it, the state is neither in the env's specs nor in its outputs, so a policy run on the
     env cannot read it: a module with ``"state"`` among its inputs fails with a ``KeyError``.
+    For an env whose ``PrivilegedState`` has another ``state_key``, remove that key: each of
+    ``privileged_state_keys(env)`` (:func:`~torchrl_dcrl.keys.privileged_state_keys`), as the
+    library's evaluation does.
 
     Args:
         state_key: the key to remove. Defaults to ``"state"``.
@@ -152,3 +172,4 @@ class RemovePrivilegedState(ExcludeTransform):
 
     def __init__(self, state_key: NestedKey = STATE_KEY) -> None:
         super().__init__(state_key)
+        self.state_key = state_key

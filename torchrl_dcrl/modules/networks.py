@@ -20,6 +20,7 @@ from tensordict.nn import (
     TensorDictModuleBase,
     TensorDictSequential,
 )
+from tensordict.utils import NestedKey, unravel_key
 from torch import nn
 from torch.distributions import Categorical
 from torchrl.data import Categorical as CategoricalSpec
@@ -33,7 +34,7 @@ from torchrl.modules import (
 )
 from torchrl.modules.utils import get_primers_from_module
 
-from torchrl_dcrl.keys import STATE_KEY, observation_keys_of
+from torchrl_dcrl.keys import STATE_KEY, observation_keys_of, privileged_state_keys
 from torchrl_dcrl.modules.encoders import ObservationEncoder, orthogonal_init
 
 __all__ = [
@@ -52,14 +53,16 @@ __all__ = [
 def observation_keys(env: EnvBase) -> list[str]:
     """The keys the policy may read: the env's observations minus the state and bookkeeping.
 
-    Bookkeeping is ``is_init``, ``step_count``, ``episode_reward`` and the recurrent states
-    this library's networks add through primers (keys ending in ``_h`` or ``_c``):
-    :func:`torchrl_dcrl.keys.observation_keys_of`.
+    The state is every privileged entry of the env, whatever its name
+    (:func:`torchrl_dcrl.keys.privileged_state_keys`: a ``PrivilegedState(...,
+    state_key="priv")`` leaves out ``"priv"``). Bookkeeping is ``is_init``, ``step_count``,
+    ``episode_reward`` and the recurrent states this library's networks add through primers
+    (keys ending in ``_h`` or ``_c``): :func:`torchrl_dcrl.keys.observation_keys_of`.
 
     Raises:
         ValueError: the env has no such entry.
     """
-    keys = observation_keys_of(env.observation_spec)
+    keys = observation_keys_of(env.observation_spec, privileged_state_keys(env))
     if not keys:
         raise ValueError(f"the env has no observation entries: {list(env.observation_spec.keys())}")
     return keys
@@ -82,12 +85,49 @@ def input_specs(spec: Composite, keys: Sequence[str]) -> dict[str, TensorSpec]:
 
 
 def state_encoder(
-    observation_spec: Composite, embedding: int, encoder: Mapping[str, Any] | None = None
+    observation_spec: Composite,
+    embedding: int,
+    encoder: Mapping[str, Any] | None = None,
+    state_key: NestedKey = STATE_KEY,
 ) -> ObservationEncoder:
-    """The encoder of the privileged ``"state"`` (no recurrence), with ``encoder``'s options."""
+    """The encoder of the privileged state ``state_key`` (no recurrence), ``encoder``'s options."""
     return ObservationEncoder(
-        input_specs(observation_spec, [STATE_KEY]), embedding, **(encoder or {})
+        input_specs(observation_spec, [state_key]), embedding, **(encoder or {})
     )
+
+
+def refuse_privileged(
+    observation_keys: Sequence[NestedKey], privileged_keys: Sequence[NestedKey], network: str
+) -> None:
+    """Raise if a network that must not read the state has a privileged key among its inputs.
+
+    Args:
+        observation_keys: what the network would read.
+        privileged_keys: the env's privileged entries
+            (:func:`~torchrl_dcrl.keys.privileged_state_keys`).
+        network: how the message names the network.
+
+    Raises:
+        ValueError: one of ``observation_keys`` is privileged (named, with the fix).
+
+    Examples:
+        >>> refuse_privileged(["observation"], ["priv"], "the actor")
+        >>> try:
+        ...     refuse_privileged(["observation", "priv"], ["priv"], "the actor")
+        ... except ValueError as err:
+        ...     print(str(err).split(":")[0])
+        the actor must not read the privileged state 'priv' (privileged_keys=['priv'])
+    """
+    if isinstance(privileged_keys, str):
+        privileged_keys = [privileged_keys]
+    privileged = {unravel_key(k) for k in privileged_keys}
+    leaked = [k for k in observation_keys if unravel_key(k) in privileged]
+    if leaked:
+        raise ValueError(
+            f"{network} must not read the privileged state {leaked[0]!r} (privileged_keys="
+            f"{list(privileged_keys)}): deployed, it is not there; leave it out of "
+            "observation_keys (observation_keys(env) gives the keys a policy may read)"
+        )
 
 
 class Concat(nn.Module):
@@ -176,6 +216,7 @@ def make_actor(
     name: str = "actor",
     encoder: Mapping[str, Any] | None = None,
     memory: str = "lstm",
+    privileged_keys: Sequence[NestedKey] = (STATE_KEY,),
 ) -> ProbabilisticActor:
     """The actor ``pi(a | h)``: encoder -> LSTM -> policy head -> action distribution.
 
@@ -192,10 +233,16 @@ def make_actor(
         encoder: options of its :class:`~torchrl_dcrl.modules.ObservationEncoder`
             (``grid_coding``, ``embedding_norm``); the same for every network here.
         memory: ``"lstm"``, or ``"none"`` for the memoryless baseline (:func:`history_modules`).
+        privileged_keys: the env's privileged state entries, which the actor refuses to read:
+            ``privileged_state_keys(env)`` (:func:`~torchrl_dcrl.keys.privileged_state_keys`).
+            Defaults to ``("state",)``.
 
     Returns:
         A ``ProbabilisticActor`` writing ``action``, ``action_log_prob`` and the
         distribution's parameters (``logits``; ``loc`` and ``scale``).
+
+    Raises:
+        ValueError: one of ``observation_keys`` is a privileged key.
 
     Examples:
         >>> import torch
@@ -205,6 +252,7 @@ def make_actor(
         >>> sorted(k for k in actor.in_keys)
         ['actor_c', 'actor_h', 'is_init', 'observation']
     """
+    refuse_privileged(observation_keys, privileged_keys, "the actor")
     specs = input_specs(observation_spec, observation_keys)
     module, keys = policy_head(action_spec, hidden)
     head = TensorDictModule(module, [f"{name}_features"], keys)
@@ -303,10 +351,16 @@ def make_history_critic(
     name: str = "standard",
     encoder: Mapping[str, Any] | None = None,
     memory: str = "lstm",
+    privileged_keys: Sequence[NestedKey] = (STATE_KEY,),
 ) -> TensorDictSequential:
     """The standard critic ``V(h)``: its own encoder -> LSTM -> value head.
 
     With ``memory="none"`` it is ``V(o)`` of the memoryless baseline (:func:`history_modules`).
+    Like the actor it reads the history alone: it refuses ``privileged_keys`` (the env's
+    ``privileged_state_keys(env)``; ``("state",)`` by default) among ``observation_keys``.
+
+    Raises:
+        ValueError: one of ``observation_keys`` is a privileged key.
 
     Examples:
         >>> import torch
@@ -315,6 +369,7 @@ def make_history_critic(
         >>> make_history_critic(spec).out_keys[-1]
         'standard_value'
     """
+    refuse_privileged(observation_keys, privileged_keys, "the standard critic V(h)")
     specs = input_specs(observation_spec, observation_keys)
     head = TensorDictModule(value_head(hidden), [f"{name}_features"], [value_key])
     history = history_modules(name, specs, embedding, hidden, encoder, memory)
@@ -331,11 +386,13 @@ def make_oracle_critic(
     name: str = "oracle",
     encoder: Mapping[str, Any] | None = None,
     memory: str = "lstm",
+    state_key: NestedKey = STATE_KEY,
 ) -> TensorDictSequential:
     """The oracle critic ``V(h, s)``: history features and state features, then a value head.
 
     Its own encoder and LSTM read the observations; a state encoder (no recurrence on the
-    state) reads ``"state"``; the two embeddings are concatenated.
+    state) reads ``state_key`` (``"state"``; an env's is ``privileged_state_keys(env)``); the
+    two embeddings are concatenated.
 
     Examples:
         >>> import torch
@@ -347,8 +404,8 @@ def make_oracle_critic(
     """
     specs = input_specs(observation_spec, observation_keys)
     state = TensorDictModule(
-        state_encoder(observation_spec, embedding, encoder),
-        [STATE_KEY],
+        state_encoder(observation_spec, embedding, encoder, state_key),
+        [state_key],
         [f"{name}_state_embedding"],
     )
     head = TensorDictModule(
@@ -367,10 +424,12 @@ def make_state_critic(
     embedding: int = 64,
     name: str = "state_critic",
     encoder: Mapping[str, Any] | None = None,
+    state_key: NestedKey = STATE_KEY,
 ) -> TensorDictSequential:
     """The state critic ``V(s)`` of asymmetric actor-critic: state encoder -> value head.
 
-    It has no memory. In asymmetric AC it fills the oracle slot (``value_key="oracle_value"``);
+    It reads ``state_key`` alone (``"state"``; an env's is ``privileged_state_keys(env)``) and
+    has no memory. In asymmetric AC it fills the oracle slot (``value_key="oracle_value"``);
     in DCRL's state-version ablation the standard slot (``value_key="standard_value"``).
 
     Examples:
@@ -381,8 +440,8 @@ def make_state_critic(
         ['state']
     """
     embed = TensorDictModule(
-        state_encoder(observation_spec, embedding, encoder),
-        [STATE_KEY],
+        state_encoder(observation_spec, embedding, encoder, state_key),
+        [state_key],
         [f"{name}_embedding"],
     )
     head = TensorDictModule(value_head(embedding), [f"{name}_embedding"], [value_key])

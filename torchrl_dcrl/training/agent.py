@@ -6,10 +6,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.utils import NestedKey
 from torchrl.envs import EnvBase
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_dcrl.envs import make_env
+from torchrl_dcrl.keys import STATE_KEY, privileged_state_keys
 from torchrl_dcrl.modules import (
     LinearDecay,
     OracleGuidance,
@@ -101,20 +103,46 @@ class Agent:
         return self.actor
 
 
-def _critic(kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict, memory: str):
+def _critic(
+    kind: str | None, slot: str, spec, keys, hidden: int, encoder: dict, memory: str,
+    privileged: list[NestedKey], state_key: NestedKey,
+):  # fmt: skip
     value_key = f"{slot}_value"
     if kind is None:
         return None
     shared = {"embedding": hidden, "encoder": encoder}
     if kind == "h":
         return make_history_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory, **shared
-        )
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory,
+            privileged_keys=privileged, **shared,
+        )  # fmt: skip
     if kind == "hs":
         return make_oracle_critic(
-            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory, **shared
+            spec, keys, value_key=value_key, hidden=hidden, name=slot, memory=memory,
+            state_key=state_key, **shared,
+        )  # fmt: skip
+    return make_state_critic(
+        spec, value_key=value_key, name=f"{slot}_state", state_key=state_key, **shared
+    )
+
+
+def state_key_of(env: EnvBase, config: TrainConfig) -> NestedKey:
+    """The privileged state the critics of ``config.algo`` read in ``env``.
+
+    The env's one privileged entry (:func:`~torchrl_dcrl.keys.privileged_state_keys`: a
+    ``PrivilegedState``'s ``state_key``), or ``"state"`` when it has none (then only
+    ``--algo recurrent``, which reads no state, builds).
+
+    Raises:
+        ConfigError: the env has several privileged entries and the algorithm reads the state.
+    """
+    keys = privileged_state_keys(env)
+    if len(keys) > 1 and config.algo != "recurrent":
+        raise ConfigError(
+            f"{config.env} has several privileged states {keys} and the critics read one: "
+            "put the state under one PrivilegedState, or drop all but one"
         )
-    return make_state_critic(spec, value_key=value_key, name=f"{slot}_state", **shared)
+    return keys[0] if keys else STATE_KEY
 
 
 def encoder_options(config: TrainConfig) -> dict:
@@ -157,7 +185,8 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
             return build_agent(config, probe)
         finally:
             probe.close()
-    keys = observation_keys(env)
+    keys = observation_keys(env)  # without the privileged state, whatever its name
+    privileged, state_key = privileged_state_keys(env), state_key_of(env, config)
     if config.observation_keys:
         chosen = [k.strip() for k in config.observation_keys.split(",") if k.strip()]
         unknown = [k for k in chosen if k not in keys]
@@ -168,16 +197,19 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
             )
         keys = chosen
     spec, hidden = env.observation_spec, config.hidden_size
-    make = make_oracle_guiding_actor if config.algo == "oracle_guiding" else make_actor
     encoder = encoder_options(config)
     memory = config.memory
-    actor = make(
-        spec, env.action_spec, keys, embedding=hidden, hidden=hidden, encoder=encoder,
-        memory=memory,
-    )  # fmt: skip
+    shared = {"embedding": hidden, "hidden": hidden, "encoder": encoder, "memory": memory}
+    if config.algo == "oracle_guiding":
+        actor = make_oracle_guiding_actor(
+            spec, env.action_spec, keys, state_key=state_key, privileged_keys=privileged, **shared
+        )
+    else:
+        actor = make_actor(spec, env.action_spec, keys, privileged_keys=privileged, **shared)
     oracle_kind, standard_kind = CRITIC_KINDS[config.algo]
-    oracle = _critic(oracle_kind, "oracle", spec, keys, hidden, encoder, memory)
-    standard = _critic(standard_kind, "standard", spec, keys, hidden, encoder, memory)
+    critics = (spec, keys, hidden, encoder, memory, privileged, state_key)
+    oracle = _critic(oracle_kind, "oracle", *critics)
+    standard = _critic(standard_kind, "standard", *critics)
     loss = DualCriticLoss(
         actor,
         oracle,
@@ -191,6 +223,7 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
         loss_critic_type="l2",
         normalize_advantage=config.normalize_advantage,
     )
+    loss.set_keys(state=state_key)  # the env's privileged entry: checked unread by the actor
     loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
     recorder = RecordRecurrentStates(oracle, standard)
     guide = None

@@ -11,12 +11,12 @@ from torchrl.data import Categorical, OneHot
 from torchrl.envs import Compose, EnvBase, ExplorationType, TransformedEnv, set_exploration_type
 
 from torchrl_dcrl.envs import (
-    STATE_KEY,
     RemovePrivilegedState,
     check_env,
     make_env,
     success_threshold,
 )
+from torchrl_dcrl.keys import privileged_state_keys
 from torchrl_dcrl.modules import recurrent_primers
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
@@ -71,6 +71,10 @@ def deployment_env(
 ) -> EnvBase:
     """Envs as the deployed ``actor`` meets them: no ``state``, and the actor's recurrent states.
 
+    Every privileged entry of the env is removed, whatever its name
+    (:func:`~torchrl_dcrl.keys.privileged_state_keys`: ``"state"``, or a ``PrivilegedState``'s
+    ``state_key``).
+
     Args:
         actor: the policy that will act.
         env_id: a suite's id for :func:`~torchrl_dcrl.envs.make_env`, or None with ``env``.
@@ -92,7 +96,7 @@ def deployment_env(
         env = env(num_envs=num_envs, seed=seed)
     check_env(env, needs_state=False, name="the evaluation env")
     # a new TransformedEnv over the same base: an env instance passed in keeps its transforms
-    transforms = [RemovePrivilegedState()] if STATE_KEY in env.observation_spec.keys() else []
+    transforms = [RemovePrivilegedState(key) for key in privileged_state_keys(env)]
     primers = recurrent_primers(actor)
     transforms += [primers] if primers is not None else []
     return TransformedEnv(env, Compose(*transforms), auto_unwrap=True)
