@@ -1,12 +1,15 @@
 """Seconds per learner update (advantages + PPO's 32 minibatch steps) on collected batches.
 
-    python benchmarks/update_cost.py [--algo dcrl] [--compile-encoders]
+    python benchmarks/update_cost.py [--algo dcrl] [--compile-encoders | --compile-loss]
     python benchmarks/update_cost.py --optimizer-step    # Adam's step alone: fused vs foreach
 
 MiniGrid DoorKey-5x5, 7x7 view, 16 envs x 128 steps, slices of 4, one torch thread: the
 throughput benchmark's DCRL PPO setting. Collects 6 batches first, then times one update on
 each; the first one includes any compilation. ``--compile-encoders`` wraps every
 ObservationEncoder's forward in ``torch.compile`` (inductor, static shapes).
+``--compile-loss`` wraps the whole loss's forward (the actor's and the critics' passes, the
+terms; backward through the compiled graph) in ``torch.compile`` (inductor), which DualGAE's
+loop kernel makes equal to eager (issue 41; tests/test_torchrl_conventions.py).
 ``--optimizer-step`` times only Adam's step on the agent's parameters (random gradients,
 3 x 200 steps), with ``fused=True`` and with ``foreach=True``.
 """
@@ -46,6 +49,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="dcrl")
     parser.add_argument("--compile-encoders", action="store_true")
+    parser.add_argument("--compile-loss", action="store_true")
     parser.add_argument("--optimizer-step", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -60,6 +64,8 @@ def main() -> None:
         for module in agent.loss.modules():
             if isinstance(module, ObservationEncoder):
                 module.forward = torch.compile(module.forward, dynamic=False)
+    if args.compile_loss:
+        agent.loss.forward = torch.compile(agent.loss.forward)
     optimizer = make_optimizer(config, agent.loss.parameters())
     env = make_primed_env(env_factory(config), config.num_envs, 0, agent.policy)
     collector = Collector(env, agent.policy, frames_per_batch=config.frames_per_batch,
@@ -72,7 +78,11 @@ def main() -> None:
         start = time.perf_counter()
         update(agent, optimizer, batch, config, buffer)
         times.append(time.perf_counter() - start)
-    label = "compiled encoders" if args.compile_encoders else "eager"
+    label = (
+        "compiled encoders" if args.compile_encoders
+        else "compiled loss" if args.compile_loss
+        else "eager"
+    )  # fmt: skip
     print(f"{args.algo} {label}: first update {times[0]:.2f} s (compilation included), then "
           + ", ".join(f"{t:.2f}" for t in times[1:]) + " s")  # fmt: skip
 

@@ -16,6 +16,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.modules import LSTMModule
 
 from torchrl_dcrl.modules.networks import critic_memory
+from torchrl_dcrl.objectives.value import recurrent_state_keys
 
 __all__ = ["RecordRecurrentStates"]
 
@@ -29,7 +30,7 @@ def _split(memory: TensorDictSequential) -> tuple[list[TensorDictModuleBase], LS
 
 
 class RecordRecurrentStates:
-    """Write each recurrent critic's states into collected ``[B, T]`` batches.
+    """Write each recurrent critic's states into collected ``[*B, T]`` batches.
 
     For every critic with memory (:func:`~torchrl_dcrl.modules.networks.critic_memory`), it
     writes ``<name>_h``/``<name>_c`` (the state before each step, zero where ``is_init``) and
@@ -37,10 +38,19 @@ class RecordRecurrentStates:
     have recorded inside the collector's policy, with the parameters they have when the batch
     is recorded. The final states are carried to the next call, so consecutive batches of the
     same envs (a ``Collector``'s, or a synchronous ``MultiCollector``'s, in its order)
-    continue each other; :meth:`reset` forgets them.
+    continue each other; :meth:`reset` forgets them. Any leading batch dimensions are taken:
+    a ``MultiSyncCollector``'s ``[workers, envs, T]`` batch as well as a ``Collector``'s
+    ``[envs, T]``.
+
+    Use it as the collector's ``postproc`` (``Collector(env, actor, ...,
+    postproc=RecordRecurrentStates(oracle, standard, actor=actor))``) or call it on each batch.
+    Given the ``actor``, it also checks on every batch, the first one included, that the actor's
+    recurrent states were recorded: a batch collected on an env without the actor's
+    ``TensorDictPrimer`` was acted with no memory, and it raises naming the fix.
 
     Args:
         critics: the critics (``None`` and memoryless ones are skipped).
+        actor: the policy that collected the batches, whose recorded states are checked.
 
     Examples:
         >>> import torch
@@ -58,7 +68,10 @@ class RecordRecurrentStates:
         torch.Size([2, 5, 1, 64])
     """
 
-    def __init__(self, *critics: TensorDictModuleBase | None) -> None:
+    def __init__(
+        self, *critics: TensorDictModuleBase | None, actor: TensorDictModuleBase | None = None
+    ) -> None:
+        self.actor_states = recurrent_state_keys(actor)
         memories = [critic_memory(c) for c in critics if c is not None]
         self.memories = [_split(m) for m in memories if m is not None]
         self._carry: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
@@ -75,13 +88,35 @@ class RecordRecurrentStates:
         """Forget the carried states: the next batch starts from zeros (or its ``is_init``)."""
         self._carry.clear()
 
+    def _check_actor(self, batch: TensorDictBase) -> None:
+        present = set(batch.keys(True))
+        missing = [k for k in self.actor_states if k not in present]
+        if missing:
+            raise KeyError(
+                f"the batch has no {missing}: the env that collected it lacks the actor's "
+                "TensorDictPrimer, so the actor acted with no memory. Add it: "
+                "env.append_transform(torchrl_dcrl.modules.recurrent_primers(actor)) (in every "
+                "worker's env factory), or Collector(..., auto_register_policy_transforms=True)"
+            )
+
     @torch.no_grad()
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
-        """Record the states into ``batch`` (``[B, T]``, time last) in place and return it."""
-        if batch.ndim != 2:
-            raise ValueError(f"expected a [envs, time] batch, got batch_size {batch.batch_size}")
+        """Record the states into ``batch`` (``[*B, T]``, time last) in place and return it."""
+        if batch.ndim < 2:
+            raise ValueError(
+                f"expected a [*envs, time] batch, got batch_size {list(batch.batch_size)}: "
+                "record the states on the collector's batch, before it is flattened or sampled "
+                "(one env's trajectory: batch.unsqueeze(0))"
+            )
+        self._check_actor(batch)
         if "is_init" not in batch.keys():
             raise KeyError("the batch has no 'is_init' entry: add an InitTracker to the env")
+        if batch.ndim > 2:  # [workers, envs, T]: one row per env, in a stable order
+            flat = batch.reshape(-1, batch.shape[-1])
+            self(flat)
+            for key in self.keys:
+                batch.set(key, flat.get(key).reshape(*batch.shape, *flat.get(key).shape[2:]))
+            return batch
         starts = batch["is_init"].reshape(batch.shape)
         envs, steps = batch.shape
         for i, (before, module) in enumerate(self.memories):
