@@ -642,7 +642,35 @@ _EXAMPLE_DATA = """
         ...     data = actor(data)"""
 
 
-class DualCriticPPOLoss(DualCriticLoss):
+class _OneObjectiveLoss(DualCriticLoss):
+    """A dual-critic loss with its objective fixed and TorchRL's ``loss_critic`` layout."""
+
+    torchrl_critic_terms = True
+    #: the objective of :class:`DualCriticLoss` this class fixes
+    _objective = "ppo"
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        oracle_critic_network: TensorDictModuleBase | None = None,
+        standard_critic_network: TensorDictModuleBase | None = None,
+        **kwargs: object,
+    ) -> None:
+        if "objective" in kwargs:
+            raise TypeError(
+                f"{type(self).__name__} takes no objective (it is {self._objective.upper()}): "
+                "use DualCriticLoss(objective=...)"
+            )
+        super().__init__(
+            actor_network,
+            oracle_critic_network,
+            standard_critic_network,
+            objective=self._objective,
+            **kwargs,
+        )
+
+
+class DualCriticPPOLoss(_OneObjectiveLoss):
     """DCRL with PPO's clipped surrogate, in the shape of TorchRL's ``ClipPPOLoss``.
 
     ``L = -min(r A_dual, clip(r, 1 - eps, 1 + eps) A_dual) - c_ent H(pi) + loss_critic`` with
@@ -701,23 +729,10 @@ class DualCriticPPOLoss(DualCriticLoss):
         ['loss_critic', 'loss_objective']
     """
 
-    torchrl_critic_terms = True
-
-    def __init__(
-        self,
-        actor_network: ProbabilisticTensorDictSequential,
-        oracle_critic_network: TensorDictModuleBase | None = None,
-        standard_critic_network: TensorDictModuleBase | None = None,
-        **kwargs: object,
-    ) -> None:
-        if "objective" in kwargs:
-            raise TypeError("DualCriticPPOLoss takes no objective (it is PPO): use DualCriticLoss")
-        super().__init__(
-            actor_network, oracle_critic_network, standard_critic_network, objective="ppo", **kwargs
-        )
+    _objective = "ppo"
 
 
-class DualCriticA2CLoss(DualCriticLoss):
+class DualCriticA2CLoss(_OneObjectiveLoss):
     """DCRL with the A2C policy gradient, in the shape of TorchRL's ``A2CLoss``.
 
     ``L = -A_dual log pi(a | h) - c_ent H(pi) + loss_critic``, ``loss_critic = c_v (L_orc +
@@ -745,20 +760,7 @@ class DualCriticA2CLoss(DualCriticLoss):
         ['loss_critic', 'loss_objective']
     """
 
-    torchrl_critic_terms = True
-
-    def __init__(
-        self,
-        actor_network: ProbabilisticTensorDictSequential,
-        oracle_critic_network: TensorDictModuleBase | None = None,
-        standard_critic_network: TensorDictModuleBase | None = None,
-        **kwargs: object,
-    ) -> None:
-        if "objective" in kwargs:
-            raise TypeError("DualCriticA2CLoss takes no objective (it is A2C): use DualCriticLoss")
-        super().__init__(
-            actor_network, oracle_critic_network, standard_critic_network, objective="a2c", **kwargs
-        )
+    _objective = "a2c"
 
 
 DualCriticPPOLoss.__doc__ = DualCriticPPOLoss.__doc__.replace("{example}", _EXAMPLE_DATA)
