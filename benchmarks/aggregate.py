@@ -14,10 +14,15 @@ interval whose resampling unit it names:
   intervals: runs resampled within games (the uncertainty of these games' results under other
   seeds) and **games and runs** resampled (rliable's ``task_bootstrap``: how far the figure
   holds for other games like these), the one a verdict reads;
+- :func:`unpaired_difference`: the difference of two methods' means on one game, each
+  method's runs resampled on their own (runs of two methods that share a seed number share
+  nothing else, so pairing them by seed would claim a link that is not there);
 - :func:`profiles`: performance profiles, the share of runs whose score exceeds each
   threshold, with stratified-bootstrap bands.
 
-Every bootstrap draws from a fixed seed, so a report rebuilds to the byte.
+Every bootstrap draws from a fixed seed, so a report rebuilds to the byte. A verdict is read
+at each of :data:`BOOTSTRAP_SEEDS` (:func:`stable_verdict`), so that it does not rest on one
+draw of the bootstrap's own Monte Carlo error.
 """
 
 from __future__ import annotations
@@ -31,6 +36,9 @@ import numpy as np
 REPS = 10_000
 #: the seed of every bootstrap's random state
 SEED = 0
+#: the bootstrap seeds a verdict must agree over (issue 40: two verdicts whose intervals ended
+#: at +0.000 flipped between seeds, better in 13 and 7 of 20)
+BOOTSTRAP_SEEDS = (0, 1, 2, 3, 4)
 #: the intervals' coverage
 LEVEL = 0.95
 
@@ -45,20 +53,20 @@ def _rly():
     return library, metrics
 
 
-def _state() -> np.random.RandomState:
-    return np.random.RandomState(SEED)
+def _state(seed: int = SEED) -> np.random.RandomState:
+    return np.random.RandomState(seed)
 
 
 @contextlib.contextmanager
-def _seeded():
-    """numpy's global generator seeded with :data:`SEED` for the block, then as it was.
+def _seeded(seed: int = SEED):
+    """numpy's global generator seeded with ``seed`` for the block, then as it was.
 
     rliable 1.2 draws its resampling indices from ``np.random.choice`` (the global generator),
     whatever ``random_state`` it is given; seeding that makes each interval the same number
     every time, and restoring it leaves the caller's stream alone.
     """
     saved = np.random.get_state()
-    np.random.seed(SEED)
+    np.random.seed(seed)
     try:
         yield
     finally:
@@ -161,7 +169,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     return float((wins + 0.5 * ties).mean(axis=(0, 1)).mean())
 
 
-def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
+def improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> Estimate:
     """``P(X > Y)`` of two ``(runs, games)`` matrices (ties count a half), with its interval.
 
     The interval is rliable's stratified bootstrap, each method's runs resampled within each
@@ -175,19 +183,97 @@ def improvement(x: np.ndarray, y: np.ndarray) -> Estimate:
     """
     _check({"x": x, "y": y})
     library, _ = _rly()
-    with _seeded():
+    with _seeded(seed):
         points, intervals = library.get_interval_estimates(
             {"pair": (np.asarray(x, dtype=float), np.asarray(y, dtype=float))},
             probability_of_improvement,
             reps=REPS,
             confidence_interval_size=LEVEL,
-            random_state=_state(),
+            random_state=_state(seed),
         )
     low, high = (float(v) for v in np.ravel(intervals["pair"]))
     return Estimate(float(points["pair"]), low, high, "runs within games, per method")
 
 
-def paired_difference(x: np.ndarray, y: np.ndarray) -> tuple[Estimate, Estimate]:
+def improvement_across_games(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> Estimate:
+    """``P(X > Y)`` with **games and runs** resampled: how far it holds for games like these.
+
+    rliable resamples a pair of methods' runs within games only
+    (``StratifiedIndependentBootstrap`` takes no ``task_bootstrap``), so this is the
+    bootstrap rliable's ``task_bootstrap`` does for one matrix, for a pair: each resample draws
+    the games with replacement, then, within each drawn game, each method's runs with
+    replacement on their own; the interval is the resamples' 2.5 and 97.5 percentiles of
+    :func:`probability_of_improvement`.
+
+    Examples:
+        >>> import numpy as np
+        >>> x = np.array([[1.0, 0.0], [1.0, 0.0]])  # wins game 1, loses game 2
+        >>> p = improvement_across_games(x, np.full((2, 2), 0.5))
+        >>> p.value, p.low, p.high  # resampled games: none, one or both of them won
+        (0.5, 0.0, 1.0)
+    """
+    _check({"x": x, "y": y})
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    runs, games = x.shape
+    rng = np.random.RandomState(seed)
+    drawn = rng.randint(games, size=(REPS, games))  # games, with replacement
+    rx = rng.randint(runs, size=(REPS, runs, games))  # each method's runs, on their own
+    ry = rng.randint(runs, size=(REPS, runs, games))
+    xs = x[rx, drawn[:, None, :]]  # [REPS, runs, games]
+    ys = y[ry, drawn[:, None, :]]
+    wins = xs[:, :, None, :] > ys[:, None, :, :]  # [REPS, runs of x, runs of y, games]
+    ties = xs[:, :, None, :] == ys[:, None, :, :]
+    draws = (wins + 0.5 * ties).mean(axis=(1, 2, 3))
+    low, high = np.percentile(draws, [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2])
+    return Estimate(probability_of_improvement(x, y), float(low), float(high), "games and runs")
+
+
+def unpaired_difference(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> Estimate:
+    """``mean(x) - mean(y)`` of two ``(runs, games)`` matrices, each method's runs resampled
+    within each game on their own (rliable's ``StratifiedIndependentBootstrap``).
+
+    Examples:
+        >>> import numpy as np
+        >>> x, y = np.array([[1.0], [3.0]]), np.array([[0.0], [0.0]])
+        >>> d = unpaired_difference(x, y)
+        >>> d.value, d.low, d.high  # y has no spread: the interval is x's alone
+        (2.0, 1.0, 3.0)
+    """
+    _check({"x": x, "y": y})
+    library, _ = _rly()
+    with _seeded(seed):
+        points, intervals = library.get_interval_estimates(
+            {"pair": (np.asarray(x, dtype=float), np.asarray(y, dtype=float))},
+            lambda a, b: float(a.mean() - b.mean()),
+            reps=REPS,
+            confidence_interval_size=LEVEL,
+            random_state=_state(seed),
+        )
+    low, high = (float(v) for v in np.ravel(intervals["pair"]))
+    return Estimate(float(points["pair"]), low, high, "runs within games, per method")
+
+
+def stable_verdict(estimates: list[Estimate], line: float) -> str:
+    """One verdict from the same estimate at several bootstrap seeds (:data:`BOOTSTRAP_SEEDS`).
+
+    ``better`` (``worse``) only where every seed's interval lies above (below) ``line``;
+    ``level`` where none does; ``level (unstable)`` where the seeds disagree, a result at the
+    edge of its interval that one bootstrap draw would call either way.
+
+    Examples:
+        >>> e = lambda low, high: Estimate(0.6, low, high, "runs within games")
+        >>> stable_verdict([e(0.51, 0.7), e(0.52, 0.7)], 0.5)
+        'better'
+        >>> stable_verdict([e(0.51, 0.7), e(0.49, 0.7)], 0.5)
+        'level (unstable)'
+    """
+    verdicts = {e.against(line) for e in estimates}
+    if len(verdicts) == 1:
+        return verdicts.pop()
+    return "level (unstable)"
+
+
+def paired_difference(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> tuple[Estimate, Estimate]:
     """The mean of ``x - y`` over (seed, game) pairs: (runs within games, games and runs).
 
     Row k of ``x`` and of ``y`` is seed k: the pairs share their envs' seeds.
@@ -206,14 +292,14 @@ def paired_difference(x: np.ndarray, y: np.ndarray) -> tuple[Estimate, Estimate]
     diff = {"diff": np.asarray(x, dtype=float) - np.asarray(y, dtype=float)}
     out = []
     for task_bootstrap, unit in ((False, "runs within games"), (True, "games and runs")):
-        with _seeded():
+        with _seeded(seed):
             points, intervals = library.get_interval_estimates(
                 diff,
                 lambda d: np.array([metrics.aggregate_mean(d)]),
                 task_bootstrap=task_bootstrap,
                 reps=REPS,
                 confidence_interval_size=LEVEL,
-                random_state=_state(),
+                random_state=_state(seed),
             )
         low, high = (float(v) for v in intervals["diff"][:, 0])
         out.append(Estimate(float(points["diff"][0]), low, high, unit))

@@ -18,7 +18,14 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-from aggregate import Estimate, aggregates, improvement, paired_difference, profiles
+from aggregate import (
+    Estimate,
+    aggregates,
+    improvement,
+    paired_difference,
+    profiles,
+    unpaired_difference,
+)
 from curves import (
     THRESHOLD,
     curve_mean,
@@ -383,25 +390,32 @@ def per_task(suite: str, games, target: str, methods, cells: Cells, frames: int)
     """``target`` against each other method task by task, for tasks whose returns have scales
     of their own (continuous control, where a mean over tasks means nothing).
 
-    Per task, over the seeds both finished: the difference of the final training return and
-    ``P(target > baseline)``, runs resampled (rliable). Over every task only the probability
-    of improvement, which does not depend on the returns' scales.
+    Per task, over the seeds both finished: the difference of the mean final training
+    returns and ``P(target > baseline)``, each method's runs resampled on their own (rliable;
+    the difference is not paired by seed: two methods' runs that share a seed number share
+    nothing else). Over every task only the probability of improvement, which does not depend
+    on the returns' scales.
     """
     lines = [
         f"### Suite `{suite}`: `{target}` against each baseline, task by task: rliable's 95 % "
         "intervals, runs resampled",
         "",
-        f"| baseline | task | seeds | training return difference | P(`{target}` > baseline), "
-        "training return |",
+        f"| baseline | task | seeds | training return difference, unpaired | P(`{target}` > "
+        "baseline), training return |",
         "|---|---|---|---|---|",
     ]
     for other in (m for m in methods if m != target):
         for game in games:
             found = compare(cells, [game], target, other, suite, frames)
             if found["seeds"] >= 2:
-                within = found["differences"]["training return"][0]
+                seeds = common_seeds(cells, [game], [target, other])
+                x, y = (
+                    score_matrix(cells, [game], m, seeds, lambda r: r.summary["train_return"])
+                    for m in (target, other)
+                )
                 lines.append(
-                    f"| `{other}` | {game} | {found['seeds']} | {estimate_text(within)} | "
+                    f"| `{other}` | {game} | {found['seeds']} | "
+                    f"{estimate_text(unpaired_difference(x, y))} | "
                     f"{estimate_text(found['improvement'], sign=False)} |"
                 )
         found = compare(cells, games, target, other, suite, frames)

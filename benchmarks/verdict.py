@@ -3,16 +3,20 @@
     python benchmarks/verdict.py --records benchmarks/records --doc docs/results.md
 
 For each suite of :data:`VERDICT` and each baseline in it, over the (game, seed) pairs both
-finished (the seeds both finished on every game): the mean difference DCRL minus the baseline
-in final training return with rliable's 95 % interval, games and runs resampled (better or
-worse where it excludes 0, else level), the same with runs resampled within games only, the
-probability of improvement ``P(DCRL > baseline)`` and the difference in learning speed. A
-tuned suite is judged on the games its tuning did not choose on (:data:`LEFT_OUT`). A suite
-whose tasks' returns have scales of their own (continuous control, ``report.one_scale``) has
-no mean difference over its tasks: its verdict reads ``P(DCRL > baseline)`` instead (better or
-worse where the interval excludes 0.5; rliable resamples runs within tasks for it, so the
-verdict holds for these tasks, not for tasks like them), drawn at :data:`MIN_P_SEEDS` seeds
-or more, and its difference columns are empty. Writes
+finished (the seeds both finished on every game): the probability of improvement
+``P(DCRL > baseline)`` of the final training return, the mean difference DCRL minus the
+baseline with rliable's 95 % interval, games and runs resampled, the same with runs resampled
+within games only, and the difference in learning speed. **One rule for every row**
+(issue 40): the verdict reads ``P(DCRL > baseline)`` with **games and runs** resampled
+(``aggregate.improvement_across_games``: how far it holds for games like these), better or
+worse where its interval excludes 0.5 under each of ``aggregate.BOOTSTRAP_SEEDS``
+(``aggregate.stable_verdict``; a verdict the seeds disagree on is "level (unstable)"), drawn
+at :data:`MIN_P_SEEDS` seeds or more. It is the one statistic every suite has: a suite whose
+tasks' returns have scales of their own (continuous control, ``report.one_scale``) has no
+mean difference over its tasks, and its difference columns are empty. rliable's ``P`` with
+runs resampled within games only (what holds for these games under other seeds) is printed
+beside it. A tuned suite is judged on the games its tuning did not choose on
+(:data:`LEFT_OUT`). Writes
 the table between ``<!-- verdict -->`` markers of ``--doc`` and the figure of every suite's
 ``P(DCRL > baseline)`` next to it (``results/overview.png``). Reads the committed records
 only; trains nothing.
@@ -23,8 +27,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict
 from records import load_cells, restore
-from report import compare, one_scale, split_doc
+from report import common_seeds, compare, one_scale, score_matrix, split_doc
 from suites import DEFAULT_VIEW, SUITES, TUNING_GAMES
 
 #: suite -> how the verdict table names it: the suites whose comparison a reader decides on
@@ -64,38 +69,54 @@ def rows(out: Path, records: Path | None, suites=VERDICT, without=()) -> list[di
         for other in names:
             result = compare(cells, games, TARGET, other, suite, frames)
             if result["seeds"] >= 2:
+                seeds = common_seeds(cells, games, [TARGET, other])
+                x, y = (
+                    score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
+                    for m in (TARGET, other)
+                )
+                draws = [improvement_across_games(x, y, seed) for seed in BOOTSTRAP_SEEDS]
                 found.append(
-                    {"suite": suite, "baseline": other, "one_scale": one_scale(games), **result}
+                    {
+                        "suite": suite,
+                        "baseline": other,
+                        "one_scale": one_scale(games),
+                        "improvements": draws,
+                        **result,
+                    }
                 )
     return found
 
 
 def verdict_of(row: dict) -> str:
-    """A row's verdict: from the mean difference with games and runs resampled (better or
-    worse where its interval excludes 0), or, for tasks of scales of their own, from
-    ``P(DCRL > baseline)`` (where its interval excludes 0.5; ``-`` below
-    :data:`MIN_P_SEEDS` seeds).
+    """A row's verdict: ``P(DCRL > baseline)``, games and runs resampled, against 0.5 at every
+    bootstrap seed of ``row["improvements"]`` (``aggregate.stable_verdict``), the same rule
+    for every suite; ``-`` below :data:`MIN_P_SEEDS` seeds.
 
     Examples:
         >>> from aggregate import Estimate
         >>> p = Estimate(0.9, 0.6, 1.0, "runs within games, per method")
-        >>> verdict_of({"one_scale": False, "improvement": p, "seeds": 3})
+        >>> edge = Estimate(0.6, 0.49, 0.7, "runs within games, per method")
+        >>> verdict_of({"improvements": [p, p], "seeds": 3})
         'better'
-        >>> verdict_of({"one_scale": False, "improvement": p, "seeds": 2})
+        >>> verdict_of({"improvements": [p, edge], "seeds": 3})
+        'level (unstable)'
+        >>> verdict_of({"improvements": [p], "seeds": 2})
         '-'
     """
-    if row["one_scale"]:
-        return row["differences"]["training return"][1].verdict
-    return row["improvement"].against(0.5) if row["seeds"] >= MIN_P_SEEDS else "-"
+    if row["seeds"] < MIN_P_SEEDS:
+        return "-"
+    return stable_verdict(row["improvements"], 0.5)
 
 
 def table(found: list[dict]) -> str:
     """The verdict table, markdown."""
     lines = [
-        "| suite | baseline | seeds x games | verdict | DCRL minus baseline, training return, "
-        "games and runs resampled | the same, runs resampled within games | P(DCRL > "
-        "baseline), runs within games | learning speed difference, games and runs |",
-        "|---|---|---|---|---|---|---|---|",
+        "| suite | baseline | seeds x games | verdict | P(DCRL > baseline), games and runs "
+        f"resampled | its lower ends over bootstrap seeds {BOOTSTRAP_SEEDS[0]}-"
+        f"{BOOTSTRAP_SEEDS[-1]} | P(DCRL > baseline), runs within games | DCRL minus baseline, "
+        "training return, games and runs resampled | the same, runs resampled within games | "
+        "learning speed difference, games and runs |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in found:
         within, across = row["differences"]["training return"]
@@ -105,10 +126,12 @@ def table(found: list[dict]) -> str:
             if row["one_scale"]
             else ("- (each task its own scale)", "-", "-")
         )
+        lows = [e.low for e in row["improvements"]]
         lines.append(
             f"| {VERDICT.get(row['suite'], row['suite'])} (`{row['suite']}`) | {row['baseline']} "
-            f"| {row['seeds']} x {row['games']} | **{verdict_of(row)}** | {texts[0]} | "
-            f"{texts[1]} | {row['improvement'].text(3, False)} | {texts[2]} |"
+            f"| {row['seeds']} x {row['games']} | **{verdict_of(row)}** | "
+            f"{row['improvements'][0].text(3, False)} | {min(lows):.3f}-{max(lows):.3f} | "
+            f"{row['improvement'].text(3, False)} | {texts[0]} | {texts[1]} | {texts[2]} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -157,7 +180,7 @@ def figure(found: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 0.32 * len(found) + 1.2), dpi=100)
     labels = []
     for i, row in enumerate(found):
-        p = row["improvement"]
+        p = row["improvements"][0]
         verdict = verdict_of(row)
         color = {"better": "tab:green", "worse": "tab:red"}.get(verdict, "tab:gray")
         ax.plot([p.low, p.high], [i, i], color=color, linewidth=4, alpha=0.6)
@@ -169,9 +192,9 @@ def figure(found: list[dict], path: Path) -> None:
     ax.set_xlim(0, 1)
     ax.set_xlabel("P(DCRL > baseline): a DCRL run beats a baseline run on the same game")
     ax.set_title(
-        "95 % intervals, runs resampled within games; colour: the verdict on the return "
-        "difference\n(green better, grey level, red worse; games and runs resampled; where "
-        "each task has its own scale, on this P)",
+        "95 % intervals, games and runs resampled (bootstrap seed 0); colour: the verdict "
+        "on this P\n(green better, grey level, red worse: the interval above, across or "
+        "below 0.5 at each of 5 bootstrap seeds)",
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)

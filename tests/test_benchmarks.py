@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from torchrl_dcrl.training import TrainConfig
@@ -528,7 +529,9 @@ def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
     assert late["return"] == pytest.approx(1.0) and late["entropy"] == pytest.approx(5.0)
 
 
-def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tmp_path):
+def test_the_verdict_reads_p_of_improvement_at_every_bootstrap_seed_with_the_difference_beside(
+    tmp_path,
+):
     verdict = benchmark("verdict")
     suites = benchmark("suites")
     games = suites.SUITES["paper_ppo"].games
@@ -536,7 +539,7 @@ def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tm
     level = {"recurrent": 0.5, "uaac": 0.8, "dcrl": 0.8}
     for game in games:
         for method, value in level.items():
-            for seed in (0, 1):
+            for seed in (0, 1, 2):
                 cell = tmp_path / "paper_ppo" / game / method
                 _write_summary(cell, seed, value + 0.01 * seed, value + 0.01 * seed)
                 curve = cell / f"seed{seed}" / "metrics" / "scalars" / "train"
@@ -547,9 +550,11 @@ def test_the_verdict_reads_each_suites_paired_difference_with_games_resampled(tm
     assert [r["baseline"] for r in found] == ["recurrent", "uaac"]
     text = verdict.table(found)
     recurrent, uaac = (line for line in text.splitlines() if "`paper_ppo`" in line)
-    assert "| recurrent | 2 x 4 | **better** | +0.300 [+0.300, +0.300] |" in recurrent
-    assert "| uaac | 2 x 4 | **level** | +0.000 [+0.000, +0.000] |" in uaac
-    assert "| 1.000 [1.000, 1.000] |" in recurrent  # every DCRL run beats every recurrent one
+    # every DCRL run beats every recurrent one: P = 1 at every bootstrap seed
+    assert "| recurrent | 3 x 4 | **better** | 1.000 [1.000, 1.000] | 1.000-1.000 |" in recurrent
+    assert "| +0.300 [+0.300, +0.300] |" in recurrent  # the difference, games and runs, beside
+    assert "| uaac | 3 x 4 | **level** |" in uaac and "| +0.000 [+0.000, +0.000] |" in uaac
+    assert len(found[0]["improvements"]) == len(benchmark("aggregate").BOOTSTRAP_SEEDS)
     verdict.figure(found, tmp_path / "overview.png")
     assert (tmp_path / "overview.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -574,25 +579,26 @@ def test_the_control_verdict_reads_the_probability_of_improvement_not_a_mean_ove
     tmp_path,
 ):
     verdict = benchmark("verdict")
-    # DCRL 1 above its tasks' scales. Each baseline row gives another verdict under each rule:
-    # recurrent (0, 0, +50): DCRL wins 2 tasks of 3, P = 0.667 -> better, while the mean
-    # difference is -15.7 (worse with runs resampled, level with tasks resampled too); uaac
-    # (-100, +2, +2): P = 0.333 -> worse, mean +33 (better, or level). memoryless: on every
-    # task the middle seed's run is 1 below DCRL's and the others 1 above, so P = 1/3 with an
-    # interval that straddles 0.5 -> level.
-    offsets = {"dcrl": (1.0, 1.0, 1.0), "recurrent": (0.0, 0.0, 50.0), "uaac": (-100.0, 2.0, 2.0)}
+    # DCRL 1 above its tasks' scales. recurrent (0, 0, 0): DCRL wins every task, P = 1 under
+    # any resampling -> better. uaac (-100, +2, +2): DCRL loses 2 tasks of 3, P = 1/3, whose
+    # interval over resampled tasks spans 0 to 1 -> level, while the mean difference over the
+    # tasks' scales (+32.3) would call it better: the verdict reads P, not that mean.
+    # memoryless: on every task the middle seed's run is 1 below DCRL's and the others 1
+    # above, so P = 1/3 with an interval that straddles 0.5 -> level.
+    offsets = {"dcrl": (1.0, 1.0, 1.0), "recurrent": (0.0, 0.0, 0.0), "uaac": (-100.0, 2.0, 2.0)}
     _control_records(tmp_path, (0, 1, 2), offsets)
     for seed, shift in enumerate((2.0, 0.0, 2.0)):
         _control_records(tmp_path, (seed,), {"memoryless": (shift, shift, shift)})
     found = verdict.rows(tmp_path, None, ["control"])
     assert [r["baseline"] for r in found] == ["memoryless", "recurrent", "uaac"]
-    assert [verdict.verdict_of(r) for r in found] == ["level", "better", "worse"]
+    assert [verdict.verdict_of(r) for r in found] == ["level", "better", "level"]
     memoryless, recurrent, uaac = (
         line for line in verdict.table(found).splitlines() if "`control`" in line
     )
-    assert "| recurrent | 3 x 3 | **better** | - (each task its own scale) | - |" in recurrent
-    assert "| 0.667 [0.667, 0.667] | - |" in recurrent  # no ties: every pair on a task agrees
-    assert "| uaac | 3 x 3 | **worse** |" in uaac and "| 0.333 [0.333, 0.333] |" in uaac
+    assert "| recurrent | 3 x 3 | **better** | 1.000 [1.000, 1.000] |" in recurrent
+    assert "| - (each task its own scale) | - | - |" in recurrent
+    # uaac: the tasks' P values are 1, 0, 0: resampled tasks give anything from 0 to 1
+    assert "| uaac | 3 x 3 | **level** | 0.333 [0.000, 1.000] |" in uaac
     p = found[0]["improvement"]
     assert p.value == pytest.approx(1 / 3) and p.low < 0.5 < p.high and "**level**" in memoryless
     verdict.figure(found, tmp_path / "overview.png")
@@ -606,7 +612,7 @@ def test_the_control_verdict_reads_the_probability_of_improvement_not_a_mean_ove
     assert [(r["seeds"], verdict.verdict_of(r)) for r in two] == [(2, "-"), (2, "-")]
 
 
-@pytest.mark.parametrize("name", ["aggregate", "probe_networks", "tuning", "verdict"])
+@pytest.mark.parametrize("name", ["aggregate", "pays", "probe_networks", "tuning", "verdict"])
 def test_the_benchmark_modules_examples_run(name):
     import doctest
 
@@ -925,3 +931,62 @@ def test_the_reward_scale_run_scales_the_reward_alone_and_a_resume_keeps_it(
         with pytest.raises(SystemExit):
             script.run([x for kv in flags.items() for x in kv])
         assert flag in capsys.readouterr().err  # the message names the offending flag
+
+
+def test_the_pays_probe_takes_the_widest_discriminating_games_and_at_most_eight():
+    pays = benchmark("pays")
+    rows = {f"g{i}": pays.discriminates([0.9, 0.9 - 0.05 * i, 0.1, 0.0]) for i in range(10)}
+    rows["flat"] = pays.discriminates([0.95, 0.94, 0.93, 0.92])  # saturated
+    rows["none"] = pays.discriminates([0.2, 0.1, 0.0, 0.0])  # not learned, a tier-2 candidate
+    chosen = pays.study_games(rows)
+    assert len(chosen) == pays.MOST and "flat" not in chosen and "none" not in chosen
+    spreads = [rows[g]["spread"] for g in chosen]
+    assert spreads == sorted(spreads, reverse=True)
+    assert rows["none"]["tier2"] and not rows["flat"]["tier2"]
+
+
+def test_a_verdict_at_the_edge_of_its_interval_is_unstable_over_bootstrap_seeds(monkeypatch):
+    aggregate = benchmark("aggregate")
+    monkeypatch.setattr(aggregate, "REPS", 1000)  # the seeds' disagreement is checked
+    # seven games where X wins a little more often than not: P near the 0.5 line
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(0.15, 1.0, (5, 7)), rng.normal(0.0, 1.0, (5, 7))
+    draws = [aggregate.improvement(x, y, seed) for seed in aggregate.BOOTSTRAP_SEEDS]
+    assert len({d.value for d in draws}) == 1  # the point estimate does not resample
+    assert len({round(d.low, 6) for d in draws}) > 1  # each seed draws its own interval
+    verdict = aggregate.stable_verdict(draws, 0.5)
+    assert verdict == aggregate.stable_verdict(list(reversed(draws)), 0.5)
+    seen = {d.against(0.5) for d in draws}
+    assert (verdict == "level (unstable)") == (len(seen) > 1)
+
+
+def test_an_unpaired_difference_resamples_each_methods_runs_on_their_own(monkeypatch):
+    aggregate = benchmark("aggregate")
+    monkeypatch.setattr(aggregate, "REPS", 2000)
+    x = np.array([[1.0], [2.0], [3.0]])
+    y = x + 0.1  # paired by row (by seed), every difference is -0.1: a point interval
+    within, _ = aggregate.paired_difference(x, y)
+    assert within.low == pytest.approx(-0.1) and within.high == pytest.approx(-0.1)
+    unpaired = aggregate.unpaired_difference(x, y)
+    assert unpaired.value == pytest.approx(-0.1)
+    # each method's mean of 3 runs, resampled on its own, ranges over [1, 3] (or [1.1, 3.1]):
+    # the difference's interval is as wide as two independent samples of spread 1 make it
+    assert unpaired.low < -0.9 and unpaired.high > 0.7
+
+
+def test_p_across_games_on_one_game_is_riables_p_within_it(monkeypatch):
+    aggregate = benchmark("aggregate")
+    monkeypatch.setattr(aggregate, "REPS", 4000)
+    # one game: resampling games changes nothing, so the interval is rliable's stratified
+    # independent bootstrap of the runs (another random stream: equal to Monte Carlo error)
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(0.3, 1.0, (6, 1)), rng.normal(0.0, 1.0, (6, 1))
+    ours, theirs = aggregate.improvement_across_games(x, y), aggregate.improvement(x, y)
+    assert ours.value == pytest.approx(theirs.value)
+    assert ours.low == pytest.approx(theirs.low, abs=0.03)
+    assert ours.high == pytest.approx(theirs.high, abs=0.03)
+    # many games that disagree: resampling the games widens the interval
+    x = np.concatenate([rng.normal(1, 0.1, (6, 4)), rng.normal(-1, 0.1, (6, 4))], axis=1)
+    y = np.zeros_like(x)
+    across, within = aggregate.improvement_across_games(x, y), aggregate.improvement(x, y)
+    assert across.high - across.low > 2 * (within.high - within.low)
