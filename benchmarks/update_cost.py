@@ -8,7 +8,8 @@ throughput benchmark's DCRL PPO setting. Collects 6 batches first, then times on
 each; the first one includes any compilation. ``--compile-encoders`` wraps every
 ObservationEncoder's forward in ``torch.compile`` (inductor, static shapes).
 ``--compile-loss`` wraps the whole loss's forward (the actor's and the critics' passes, the
-terms; backward through the compiled graph) in ``torch.compile`` (inductor), which DualGAE's
+terms; backward through the compiled graph) in ``torch.compile`` (inductor, static shapes: with
+dynamic ones inductor fails on this loss), which DualGAE's
 loop kernel makes equal to eager (issue 41; tests/test_torchrl_conventions.py).
 ``--optimizer-step`` times only Adam's step on the agent's parameters (random gradients,
 3 x 200 steps), with ``fused=True`` and with ``foreach=True``.
@@ -65,7 +66,7 @@ def main() -> None:
             if isinstance(module, ObservationEncoder):
                 module.forward = torch.compile(module.forward, dynamic=False)
     if args.compile_loss:
-        agent.loss.forward = torch.compile(agent.loss.forward)
+        agent.loss.forward = torch.compile(agent.loss.forward, dynamic=False)
     optimizer = make_optimizer(config, agent.loss.parameters())
     env = make_primed_env(env_factory(config), config.num_envs, 0, agent.policy)
     collector = Collector(env, agent.policy, frames_per_batch=config.frames_per_batch,
