@@ -225,7 +225,7 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     )
     loss.set_keys(state=state_key)  # the env's privileged entry: checked unread by the actor
     loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
-    recorder = RecordRecurrentStates(oracle, standard)
+    recorder = RecordRecurrentStates(oracle, standard, actor=actor)  # and checks its primer
     guide = None
     if config.algo == "oracle_guiding":
         guide = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
