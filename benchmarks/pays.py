@@ -55,7 +55,11 @@ def discriminates(scores: list[float]) -> dict[str, object]:
 
 
 def probe_rows(out: Path, seeds=(0, 1)) -> dict[str, dict[str, object]]:
-    """Each candidate's runs and :func:`discriminates`' verdict (a game missing a run: out)."""
+    """Each probed candidate's runs and, once all its runs are done, :func:`discriminates`.
+
+    A candidate with some runs missing is listed with ``complete`` False and no verdict; one
+    with none is left out.
+    """
     suite = SUITES["pays_probe"]
     cells = load_cells(
         out, "pays_probe", PAYS_CANDIDATES, PAYS_PROBE_METHODS, suite.frames, DEFAULT_VIEW, seeds
@@ -63,17 +67,21 @@ def probe_rows(out: Path, seeds=(0, 1)) -> dict[str, dict[str, object]]:
     rows = {}
     for game in PAYS_CANDIDATES:
         runs = {m: cells[game, m] for m in PAYS_PROBE_METHODS}
-        if any(len(r) < len(seeds) for r in runs.values()):
-            continue
         scores = {m: [r.summary["train_return"] for r in rs] for m, rs in runs.items()}
-        rows[game] = {"scores": scores, **discriminates([s for v in scores.values() for s in v])}
+        flat = [s for v in scores.values() for s in v]
+        if not flat:
+            continue
+        complete = all(len(r) == len(seeds) for r in runs.values())
+        rule = discriminates(flat) if complete else {"spread": max(flat) - min(flat)}
+        rows[game] = {"scores": scores, "complete": complete, "runs": len(flat), **rule}
     return rows
 
 
 def study_games(rows: dict[str, dict[str, object]]) -> list[str]:
     """The probed games that discriminate, widest spread first (at most :data:`MOST`)."""
     chosen = sorted(
-        (g for g, r in rows.items() if r["discriminates"]), key=lambda g: -rows[g]["spread"]
+        (g for g, r in rows.items() if r.get("complete", True) and r["discriminates"]),
+        key=lambda g: -rows[g]["spread"],
     )
     return chosen[:MOST]
 
@@ -86,9 +94,15 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     chosen = study_games(rows)
-    for game in sorted(rows, key=lambda g: -rows[g]["spread"]):
+    for game in sorted(rows, key=lambda g: (not rows[g]["complete"], -rows[g]["spread"])):
         r = rows[game]
-        runs = {m: ", ".join(f"{s:.2f}" for s in r["scores"][m]) for m in PAYS_PROBE_METHODS}
+        runs = {m: ", ".join(f"{s:.2f}" for s in r["scores"][m]) or "-" for m in PAYS_PROBE_METHODS}
+        if not r["complete"]:
+            lines.append(
+                f"| {game} | {runs['uaac']} | {runs['dcrl']} | - | - | - | - "
+                f"| probe incomplete ({r['runs']} of {2 * len(PAYS_PROBE_METHODS)} runs) |"
+            )
+            continue
         verdict = (
             "**study game**" if game in chosen
             else "discriminates, beyond the 8" if r["discriminates"]
@@ -101,12 +115,13 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
             f"| {'yes' if r['learned'] else 'no'} | {'yes' if r['saturated'] else 'no'} "
             f"| {verdict} |"
         )
-    missing = [g for g in PAYS_CANDIDATES if g not in rows]
+    missing = [g for g in PAYS_CANDIDATES if not rows.get(g, {}).get("complete")]
     found = len(chosen)
     lines += [
         "",
-        f"{found} of {len(rows)} probed candidates discriminate at 1e5 frames"
-        + (f" ({len(missing)} not yet probed: {', '.join(missing)})" if missing else "")
+        f"{found} of {len(rows) - sum(not r['complete'] for r in rows.values())} fully probed "
+        "candidates discriminate at 1e5 frames"
+        + (f" ({len(missing)} not fully probed yet: {', '.join(missing)})" if missing else "")
         + f". The study's games: {', '.join(chosen + KNOWN) or 'none yet'}"
         + (" (DistShift1 added as the page says)." if chosen else "."),
     ]
