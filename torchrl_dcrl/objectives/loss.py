@@ -25,7 +25,9 @@ from torchrl_dcrl.objectives.value import (
     CRITICS,
     TORCHRL_KEY_ALIASES,
     DualGAE,
+    main_critic,
     recurrent_state_keys,
+    with_torchrl_names,
 )
 
 __all__ = ["DualCriticA2CLoss", "DualCriticLoss", "DualCriticPPOLoss"]
@@ -288,10 +290,6 @@ class DualCriticLoss(LossModule):
                 "it out), or name the state's real key with set_keys(state=...)"
             )
 
-    def main_critic(self) -> str:
-        """The critic TorchRL's one-critic names (``value``, ``value_target``) refer to."""
-        return "standard" if "standard" in self.critics else "oracle"
-
     def set_keys(self, **kwargs: NestedKey) -> DualCriticLoss:
         """Rename entries (forwarded to the value estimator); TorchRL's names are accepted.
 
@@ -302,10 +300,8 @@ class DualCriticLoss(LossModule):
         Raises:
             ValueError: an unknown key, or an actor that reads the state newly named.
         """
-        critic = self.main_critic()
-        for alias, name in TORCHRL_KEY_ALIASES.items():
-            if alias in kwargs:
-                kwargs[name.format(critic=critic)] = kwargs.pop(alias)
+        critic = main_critic(self.critics)
+        kwargs = with_torchrl_names(kwargs, self.critics)
         fields = list(self._AcceptedKeys.__dataclass_fields__)
         unknown = [k for k in kwargs if k not in fields]
         if unknown:  # TorchRL's own message prints every dataclass field in full

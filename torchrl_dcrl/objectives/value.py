@@ -27,6 +27,26 @@ __all__ = ["CRITICS", "TORCHRL_KEY_ALIASES", "DualGAE", "recurrent_state_keys"]
 #: ``set_keys`` of :class:`DualGAE` and of the dual-critic losses: they rename the entries of the
 #: standard critic ``V(h)`` (of the oracle critic where it is the only one)
 TORCHRL_KEY_ALIASES = {"value": "{critic}_value", "value_target": "{critic}_value_target"}
+
+
+def main_critic(critics: Sequence[str]) -> str:
+    """The critic TorchRL's one-critic names (``value``, ``value_target``) refer to."""
+    return "standard" if "standard" in critics else "oracle"
+
+
+def with_torchrl_names(keys: dict, critics: Sequence[str]) -> dict:
+    """``keys`` with TorchRL's one-critic names renamed to the main critic's entries.
+
+    :data:`TORCHRL_KEY_ALIASES` for :func:`main_critic`: what ``set_keys`` of the estimator and
+    of the losses take.
+    """
+    critic = main_critic(critics)
+    return {
+        TORCHRL_KEY_ALIASES[k].format(critic=critic) if k in TORCHRL_KEY_ALIASES else k: value
+        for k, value in keys.items()
+    }
+
+
 #: ``params`` not passed (a TorchRL loss always passes the keyword, None included)
 _NOT_GIVEN = object()
 
@@ -304,20 +324,14 @@ class DualGAE(ValueEstimatorBase):
     def vectorized(self, value: bool) -> None:
         self._vectorized = bool(value)
 
-    def main_critic(self) -> str:
-        """The critic TorchRL's one-critic names (``value``, ``value_target``) refer to."""
-        return "standard" if "standard" in self.critics else "oracle"
-
     def set_keys(self, **kwargs: NestedKey) -> None:
         """Rename entries; TorchRL's ``value`` / ``value_target`` name the main critic's.
 
         Raises:
             KeyError: a name that is neither a key of this estimator nor a TorchRL alias.
         """
-        critic = self.main_critic()
-        for alias, name in TORCHRL_KEY_ALIASES.items():
-            if alias in kwargs:
-                kwargs[name.format(critic=critic)] = kwargs.pop(alias)
+        critic = main_critic(self.critics)
+        kwargs = with_torchrl_names(kwargs, self.critics)
         unknown = [k for k in kwargs if k not in self._AcceptedKeys.__dataclass_fields__]
         if unknown:
             raise KeyError(
