@@ -1,6 +1,6 @@
 """End-to-end training frames/s: our recipes against torch-ac and sb3-contrib, side by side.
 
-    python benchmarks/throughput.py [--frames 30000] [--rounds 3]
+    python benchmarks/throughput.py [--frames 30000] [--rounds 3] [--only NAME,NAME]
 
 Every contender trains on the same env with matched settings (MiniGrid DoorKey-5x5, default 7x7
 view, 16 envs; PPO: 128 steps per env, 4 epochs, minibatch 256, recurrence 4; A2C: 8 steps per
@@ -61,18 +61,34 @@ ASYNC = ("--collector", "async", "--threads", "1")
 CONTENDERS = {
     "ours PPO recurrent": lambda f, s: ours("ppo_dcrl", "recurrent", f, s),
     "ours PPO dcrl": lambda f, s: ours("ppo_dcrl", "dcrl", f, s),
+    "ours PPO uaac": lambda f, s: ours("ppo_dcrl", "uaac", f, s),
+    "ours PPO dcrl critics": lambda f, s: ours("ppo_dcrl", "dcrl", f, s, "--trunks", "critics"),
+    "ours PPO dcrl all": lambda f, s: ours("ppo_dcrl", "dcrl", f, s, "--trunks", "all"),
+    "ours PPO uaac all": lambda f, s: ours("ppo_dcrl", "uaac", f, s, "--trunks", "all"),
+    "ours PPO recurrent all": lambda f, s: ours("ppo_dcrl", "recurrent", f, s, "--trunks", "all"),
     "ours PPO recurrent async": lambda f, s: ours("ppo_dcrl", "recurrent", f, s, *ASYNC),
     "ours PPO dcrl async": lambda f, s: ours("ppo_dcrl", "dcrl", f, s, *ASYNC),
     "torch-ac PPO": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "ppo"),
     "sb3-contrib RecurrentPPO": lambda f, s: peer("sb3_peer.py", f, s),
     "ours A2C recurrent": lambda f, s: ours("a2c_dcrl", "recurrent", f, s),
     "ours A2C dcrl": lambda f, s: ours("a2c_dcrl", "dcrl", f, s),
+    "ours A2C uaac": lambda f, s: ours("a2c_dcrl", "uaac", f, s),
+    "ours A2C dcrl critics": lambda f, s: ours("a2c_dcrl", "dcrl", f, s, "--trunks", "critics"),
+    "ours A2C dcrl all": lambda f, s: ours("a2c_dcrl", "dcrl", f, s, "--trunks", "all"),
     "torch-ac A2C": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "a2c"),
 }
 NEEDS = {"torch-ac": "torch_ac", "sb3-contrib": "sb3_contrib"}
 
 #: (numerator, denominator, what the ratio says, target)
 RATIOS = [
+    ("ours PPO dcrl critics", "ours PPO uaac", "DCRL critics / UAAC, PPO (fps)", ">= 0.95"),
+    ("ours PPO dcrl all", "torch-ac PPO", "DCRL all / torch-ac PPO (fps)", ">= 1.5"),
+    ("ours PPO dcrl", "ours PPO uaac", "DCRL separate / UAAC, PPO (fps)", ""),
+    ("ours PPO dcrl all", "ours PPO uaac", "DCRL all / UAAC, PPO (fps)", ""),
+    ("ours PPO recurrent all", "torch-ac PPO", "recurrent all / torch-ac PPO (fps)", ""),
+    ("ours A2C dcrl critics", "ours A2C uaac", "DCRL critics / UAAC, A2C (fps)", ">= 0.95"),
+    ("ours A2C dcrl all", "torch-ac A2C", "DCRL all / torch-ac A2C (fps)", ">= 1.5"),
+    ("ours A2C dcrl", "ours A2C uaac", "DCRL separate / UAAC, A2C (fps)", ""),
     ("ours PPO dcrl", "torch-ac PPO", "DCRL PPO / torch-ac PPO (fps)", ">= 1.5"),
     ("ours PPO dcrl async", "torch-ac PPO", "DCRL PPO async / torch-ac PPO (fps)", ">= 1.5"),
     ("ours PPO recurrent async", "torch-ac PPO", "recurrent async / torch-ac PPO (fps)", ">= 2"),

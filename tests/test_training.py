@@ -198,16 +198,18 @@ def test_bad_flags_exit_with_one_line(args, message, tmp_path):
 
 def test_every_fixed_choice_option_is_checked_when_set_from_python():
     from torchrl_dcrl.modules.encoders import EMBEDDING_NORMS, GRID_CODINGS
+    from torchrl_dcrl.modules.shared import TRUNKS
     from torchrl_dcrl.training.config import ConfigError, choices
 
     found = choices()
     assert set(found) == {
         "algo", "objective", "beta_schedule", "miniworld_state", "previous_action", "optimizer",
-        "grad_clip", "grid_coding", "embedding_norm", "logger", "collector", "memory",
+        "grad_clip", "grid_coding", "embedding_norm", "logger", "collector", "memory", "trunks",
     }  # fmt: skip
     assert found["objective"] == ("ppo", "a2c") and found["algo"] == ALGORITHMS
     # the encoder's own lists are the config's
     assert found["grid_coding"] == GRID_CODINGS and found["embedding_norm"] == EMBEDDING_NORMS
+    assert found["trunks"] == TRUNKS
     for name, allowed in found.items():
         flag = name.replace("_", "-")
         listed = ", ".join(allowed[:-1]) + f" or {allowed[-1]}"
@@ -484,6 +486,6 @@ def test_identity_settings_are_those_that_shape_the_run():
     assert set(identity_fields()) == {
         "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
         "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
-        "hidden_size", "grid_coding", "embedding_norm", "memory", "observation_keys", "seed",
-        "gamma", "lmbda", "sequence_length",
+        "hidden_size", "grid_coding", "embedding_norm", "memory", "trunks", "observation_keys",
+        "seed", "gamma", "lmbda", "sequence_length",
     }  # fmt: skip

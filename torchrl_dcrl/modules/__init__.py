@@ -22,6 +22,12 @@ from torchrl_dcrl.modules.oracle_guiding import (
     make_oracle_guiding_actor,
     set_keep_probability,
 )
+from torchrl_dcrl.modules.shared import (
+    TRUNKS,
+    SharedTrunk,
+    make_actor_critic,
+    make_dual_critic,
+)
 
 __all__ = [
     "GridEncoder",
@@ -30,9 +36,13 @@ __all__ = [
     "ObservationEncoder",
     "OracleGuidance",
     "RecordRecurrentStates",
+    "SharedTrunk",
+    "TRUNKS",
     "VectorEncoder",
     "collector_policy",
     "make_actor",
+    "make_actor_critic",
+    "make_dual_critic",
     "make_history_critic",
     "make_oracle_critic",
     "make_oracle_guiding_actor",

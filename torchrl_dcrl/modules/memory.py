@@ -48,6 +48,10 @@ class RecordRecurrentStates:
     recurrent states were recorded: a batch collected on an env without the actor's
     ``TensorDictPrimer`` was acted with no memory, and it raises naming the fix.
 
+    Critics that share a trunk (:mod:`torchrl_dcrl.modules.shared`) are recorded once; a
+    critic on the actor's own trunk is not recorded at all when ``actor`` is given, since the
+    collector recorded the actor's states while acting.
+
     Args:
         critics: the critics (``None`` and memoryless ones are skipped).
         actor: the policy that collected the batches, whose recorded states are checked.
@@ -73,7 +77,13 @@ class RecordRecurrentStates:
     ) -> None:
         self.actor_states = recurrent_state_keys(actor)
         memories = [critic_memory(c) for c in critics if c is not None]
-        self.memories = [_split(m) for m in memories if m is not None]
+        acting = {id(m) for m in actor.modules()} if actor is not None else set()
+        self.memories = []
+        for before, lstm in (_split(m) for m in memories if m is not None):
+            # a critic on the actor's trunk: the collector recorded its states while acting;
+            # two critics on one trunk: one recording
+            if id(lstm) not in acting and all(lstm is not seen for _, seen in self.memories):
+                self.memories.append((before, lstm))
         self._carry: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
 
     @property

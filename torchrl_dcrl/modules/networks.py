@@ -478,7 +478,13 @@ def collector_policy(actor: TensorDictModuleBase, *critics: TensorDictModuleBase
         >>> ("next", "standard_h") in policy.out_keys
         True
     """
-    memories = [m for m in (critic_memory(c) for c in critics if c is not None) if m is not None]
+    acting = {id(m) for m in actor.modules()}
+    memories = []
+    for memory in (critic_memory(c) for c in critics if c is not None):
+        # a critic on the actor's trunk is recorded by the actor; a trunk of two critics once
+        if memory is not None and id(memory.module[-1]) not in acting:
+            acting.update(id(m) for m in memory.modules())
+            memories.append(memory)
     policy = TensorDictSequential(actor, *memories)
     # keep actions, log-probs, masks and recurrent states; drop the intermediate embeddings,
     # which the collector would otherwise copy into every batch

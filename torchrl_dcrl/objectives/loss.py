@@ -19,6 +19,7 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
 from torchrl_dcrl.keys import STATE_KEY
+from torchrl_dcrl.modules.shared import SharedTrunk
 from torchrl_dcrl.objectives.functional import check_unit_interval
 from torchrl_dcrl.objectives.schedules import BetaSchedule
 from torchrl_dcrl.objectives.value import (
@@ -59,7 +60,10 @@ class DualCriticLoss(LossModule):
     ``V(s)``). The loss then trains that critic alone on its plain GAE.
 
     Gradients: the advantage and the targets are detached, so the policy and entropy terms
-    reach only the actor and each critic term only its own critic. The networks are held as
+    reach only the actor and each critic term only its own critic; where networks share a
+    trunk (:mod:`torchrl_dcrl.modules.shared`: the same module in both critic slots, or a
+    critic on the actor's trunk), every term that reads the trunk reaches it, and the shared
+    module runs once per call. The networks are held as
     ordinary submodules (not TorchRL's functional parameters): ``loss.parameters()`` is what an
     optimizer needs. As every TorchRL loss in 0.15, ``forward`` runs in recurrent mode, so LSTM
     networks process ``[B, T]`` sequences from their stored initial state, resetting at
@@ -428,9 +432,47 @@ class DualCriticLoss(LossModule):
                 **{k: getattr(self.tensor_keys, k) for k in self._estimator_keys if k in fields}
             )
 
-    def _critic_loss(self, critic: str, tensordict: TensorDictBase) -> tuple[torch.Tensor, ...]:
+    def _critic_values(
+        self, tensordict: TensorDictBase, actor_out: TensorDictBase
+    ) -> dict[str, torch.Tensor]:
+        """Each critic's value of the batch, with grad; a network shared by critics runs once.
+
+        A :class:`~torchrl_dcrl.modules.SharedTrunk` on the actor's trunk runs only its heads,
+        on the trunk's features that the actor's pass wrote into ``actor_out``: the trunk then
+        runs once for the policy and every value, and each loss's gradient reaches it.
+        """
+        outputs: dict[int, TensorDictBase] = {}
+        values = {}
+        for critic in self.critics:
+            network = self.critic_network(critic)
+            value_key = getattr(self.tensor_keys, f"{critic}_value")
+            out = outputs.get(id(network))
+            if out is None:
+                features = getattr(network, "features_key", None)
+                if (
+                    isinstance(network, SharedTrunk)
+                    and network.shares_trunk_with(self.actor_network)
+                    and features in actor_out.keys()
+                ):
+                    inputs = tensordict.select(*network.heads.in_keys, strict=False)
+                    inputs.set(features, actor_out.get(features))
+                    out = network.heads(inputs)
+                else:
+                    out = network(tensordict.select(*network.in_keys, strict=False))
+                outputs[id(network)] = out
+            value = out.get(value_key, None)
+            if value is None:
+                raise KeyError(
+                    f"the {critic} critic does not write {value_key!r}; its out_keys are "
+                    f"{network.out_keys}"
+                )
+            values[critic] = value
+        return values
+
+    def _critic_loss(
+        self, critic: str, value: torch.Tensor, tensordict: TensorDictBase
+    ) -> tuple[torch.Tensor, ...]:
         keys = self.tensor_keys
-        network = self.critic_network(critic)
         value_key = getattr(keys, f"{critic}_value")
         target_key = getattr(keys, f"{critic}_value_target")
         target = tensordict.get(target_key, None)
@@ -438,12 +480,6 @@ class DualCriticLoss(LossModule):
             raise KeyError(
                 f"the {critic} critic's target {target_key!r} is missing: run a DualGAE on the "
                 "batch first, or drop the advantage key so that the loss runs it"
-            )
-        value = network(tensordict.select(*network.in_keys, strict=False)).get(value_key, None)
-        if value is None:
-            raise KeyError(
-                f"the {critic} critic does not write {value_key!r}; its out_keys are "
-                f"{network.out_keys}"
             )
         target = target.detach()
         loss = distance_loss(target, value, self.loss_critic_type)
@@ -590,8 +626,8 @@ class DualCriticLoss(LossModule):
         if isinstance(base, torch.Tensor) and len(self.critics) == 2:
             out["beta"] = base.detach().float().clone()  # the base beta in use, before the clip
         critic_losses = {}
-        for critic in self.critics:
-            loss, ev, clip_fraction = self._critic_loss(critic, tensordict)
+        for critic, value in self._critic_values(tensordict, actor_in).items():
+            loss, ev, clip_fraction = self._critic_loss(critic, value, tensordict)
             critic_losses[critic] = loss
             out[f"explained_variance_{critic}"] = ev
             if clip_fraction is not None:

@@ -105,6 +105,17 @@ def critic_values(
         KeyError: an input of the critic (observation, state or recurrent state) is missing
             under the root or ``"next"``, or the network does not write ``value_key``.
     """
+    return _value_pair(critic_outputs(network, tensordict, value_key), value_key, network)
+
+
+def critic_outputs(
+    network: TensorDictModuleBase, tensordict: TensorDictBase, value_key: NestedKey = "value"
+) -> TensorDictBase:
+    """``network``'s output on the root and the ``"next"`` entries, stacked (``[2, *B, T]``).
+
+    :func:`critic_values`' one call, for a network that writes several values (a
+    :class:`~torchrl_dcrl.modules.SharedTrunk`); ``value_key`` only names it in errors.
+    """
     in_keys = [k for k in network.in_keys if k != "is_init"]
     missing = [k for k in in_keys if tensordict.get(k, None) is None]
     missing += [_next_key(k) for k in in_keys if tensordict.get(_next_key(k), None) is None]
@@ -123,7 +134,10 @@ def critic_values(
         # The observation after step t continues the episode of step t.
         following.set("is_init", torch.zeros_like(is_init))
     with set_recurrent_mode(False):
-        out = network(torch.stack([root, following], 0))
+        return network(torch.stack([root, following], 0))
+
+
+def _value_pair(out: TensorDictBase, value_key: NestedKey, network: TensorDictModuleBase):
     values = out.get(value_key, None)
     if values is None:
         raise KeyError(
@@ -451,6 +465,7 @@ class DualGAE(ValueEstimatorBase):
         done = _get(tensordict, _next_key(keys.done), "DualGAE")
         terminated = tensordict.get(_next_key(keys.terminated), done)
         values = {}
+        outputs: dict[int, TensorDictBase] = {}  # a network shared by the critics runs once
         with torch.set_grad_enabled(self.differentiable):
             for critic in self.critics:
                 value_key = getattr(keys, f"{critic}_value")
@@ -469,7 +484,9 @@ class DualGAE(ValueEstimatorBase):
                     value = _get(tensordict, value_key, what)
                     next_value = _get(tensordict, _next_key(value_key), what)
                 else:
-                    value, next_value = critic_values(network, value_key, tensordict)
+                    if id(network) not in outputs:
+                        outputs[id(network)] = critic_outputs(network, tensordict, value_key)
+                    value, next_value = _value_pair(outputs[id(network)], value_key, network)
                     tensordict.set(value_key, value)
                     tensordict.set(_next_key(value_key), next_value)
                 values[critic] = value, next_value
@@ -535,13 +552,18 @@ class DualGAE(ValueEstimatorBase):
         self, params: TensorDictBase, tensordict: TensorDictBase, time_dim: int | None
     ) -> TensorDictBase:
         """:meth:`forward` with each critic's ``params`` put in place by ``to_module``."""
+        given = [c for c in self.critics if c in params.keys() and self.network(c) is not None]
+        if len(given) == 2 and self.network("oracle") is self.network("standard"):
+            raise ValueError(
+                "the oracle and standard critics are one network (a shared trunk): pass its "
+                "parameters once, params=TensorDict(oracle=TensorDict.from_module(critics))"
+            )
         swapped = []
         try:
-            for critic in self.critics:
+            for critic in given:
                 network = self.network(critic)
-                if critic in params.keys() and network is not None:
-                    own = params[critic].to_module(network, return_swap=True)
-                    swapped.append((own, network))
+                own = params[critic].to_module(network, return_swap=True)
+                swapped.append((own, network))
             return self.forward(tensordict, time_dim=time_dim)
         finally:  # each critic's own parameters back in place
             for own, network in reversed(swapped):

@@ -18,6 +18,8 @@ from torchrl_dcrl.modules import (
     RecordRecurrentStates,
     collector_policy,
     make_actor,
+    make_actor_critic,
+    make_dual_critic,
     make_history_critic,
     make_oracle_critic,
     make_oracle_guiding_actor,
@@ -34,6 +36,7 @@ from torchrl_dcrl.objectives import (
     DualGAE,
     LinearBeta,
 )
+from torchrl_dcrl.objectives.value import CRITICS
 from torchrl_dcrl.training.config import ConfigError, TrainConfig, env_kwargs
 
 __all__ = ["Agent", "beta_schedule", "build_agent"]
@@ -208,8 +211,21 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
         actor = make_actor(spec, env.action_spec, keys, privileged_keys=privileged, **shared)
     oracle_kind, standard_kind = CRITIC_KINDS[config.algo]
     critics = (spec, keys, hidden, encoder, memory, privileged, state_key)
-    oracle = _critic(oracle_kind, "oracle", *critics)
-    standard = _critic(standard_kind, "standard", *critics)
+    if config.trunks == "critics":  # V(h, s) and V(h) as two heads of one trunk
+        oracle = standard = make_dual_critic(
+            spec, keys, state_key=state_key, privileged_keys=privileged, **shared
+        )
+    elif config.trunks == "all":  # the critics' heads on the actor's trunk
+        slots = [s for s, kind in zip(CRITICS, (oracle_kind, standard_kind), strict=True) if kind]
+        actor, critic = make_actor_critic(
+            spec, env.action_spec, keys, critics=slots, state_key=state_key,
+            privileged_keys=privileged, **shared,
+        )  # fmt: skip
+        oracle = critic if oracle_kind else None
+        standard = critic if standard_kind else None
+    else:
+        oracle = _critic(oracle_kind, "oracle", *critics)
+        standard = _critic(standard_kind, "standard", *critics)
     loss = DualCriticLoss(
         actor,
         oracle,

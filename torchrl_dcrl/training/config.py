@@ -21,6 +21,20 @@ __all__ = [
 ALGORITHMS = ("recurrent", "aac", "uaac", "oracle_guiding", "dcrl", "dcrl_noclip", "dcrl_state")
 
 
+#: The methods each shared layout of ``--trunks`` applies to.
+TRUNK_ALGORITHMS = {
+    "critics": ("dcrl", "dcrl_noclip"),
+    "all": ("recurrent", "uaac", "dcrl", "dcrl_noclip"),
+}
+#: Why the others are left out.
+TRUNK_REASONS = {
+    "critics": "it puts two history critics, V(h, s) and V(h), on one trunk, and only DCRL "
+    "has both",
+    "all": "it puts the critics on the actor's history trunk; a state critic V(s) has no "
+    "history, and Oracle Guiding's actor reads the state",
+}
+
+
 class ConfigError(ValueError):
     """A bad configuration value; the message names the option."""
 
@@ -179,6 +193,15 @@ class TrainConfig:
         identity=True,
         default="lstm",
     )
+    trunks: Literal["separate", "critics", "all"] = _help(
+        "how the networks share their history trunk (encoder and LSTM): separate (each its "
+        "own, the paper's and the authors' layout); critics (V(h) and V(h, s) on one trunk, "
+        "the state entering the oracle head only); all (the actor and the critics on the "
+        "actor's trunk, torch-ac's layout plus a state embedding)",
+        group=METHOD,
+        identity=True,
+        default="separate",
+    )
     observation_keys: str = _help(
         "comma-separated observations the networks read (default: all the env gives; "
         "'observation' alone on MiniGrid drops the heading, as the authors' code reads the "
@@ -278,6 +301,11 @@ class TrainConfig:
             )
         if self.lr <= 0 or self.clip_epsilon <= 0 or self.max_grad_norm <= 0:
             raise ConfigError("--lr, --clip-epsilon and --max-grad-norm must be > 0")
+        if self.trunks != "separate" and self.algo not in TRUNK_ALGORITHMS[self.trunks]:
+            raise ConfigError(
+                f"--trunks {self.trunks} is for {_either(TRUNK_ALGORITHMS[self.trunks])}, not "
+                f"--algo {self.algo}: {TRUNK_REASONS[self.trunks]}"
+            )
         if self.collector == "ray":
             require_ray("--collector ray")
         if self.collector in ("multi", "ray") and self.num_envs % self.num_workers:

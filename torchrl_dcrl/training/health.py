@@ -31,6 +31,8 @@ __all__ = [
     "EntropyAlarm",
     "clip_grad_norms",
     "network_parameters",
+    "parameter_groups",
+    "saturation_heads",
     "tanh_heads",
 ]
 
@@ -44,6 +46,63 @@ def network_parameters(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
         name: [p for p in net.parameters() if p.requires_grad]
         for name, net in loss.networks.items()
     }
+
+
+def parameter_groups(loss: nn.Module) -> dict[str, list[nn.Parameter]]:
+    """The groups a per-network clip acts on: networks that share parameters are one group.
+
+    Separate networks are a group each (``actor``, ``oracle``, ``standard``). Where networks
+    share a trunk (:mod:`torchrl_dcrl.modules.shared`) a parameter can be clipped only once,
+    so the networks that share any parameter form one group, named by their roles joined with
+    ``_``: ``oracle_standard`` for ``--trunks critics``, ``actor_oracle_standard`` for ``all``
+    (one clip over everything, as torch-ac clips its shared network).
+
+    Examples:
+        >>> from torch import nn
+        >>> class Loss(nn.Module):
+        ...     def __init__(self):
+        ...         super().__init__()
+        ...         shared = nn.Linear(2, 2)
+        ...         self.networks = {"actor": nn.Linear(2, 2), "oracle": shared,
+        ...                          "standard": shared}
+        >>> {name: len(params) for name, params in parameter_groups(Loss()).items()}
+        {'actor': 2, 'oracle_standard': 2}
+    """
+    groups: list[tuple[list[str], dict[int, nn.Parameter]]] = []
+    for name, params in network_parameters(loss).items():
+        own = {id(p): p for p in params}
+        merged = [g for g in groups if own.keys() & g[1].keys()]
+        for group in merged:
+            groups.remove(group)
+            name_list, members = group
+            own.update(members)
+        names = [n for group in merged for n in group[0]] + [name]
+        groups.append((names, own))
+    roles = list(network_parameters(loss))
+    out = {}
+    for names, members in groups:
+        key = "_".join(sorted(names, key=roles.index))
+        out[key] = list(members.values())
+    return out
+
+
+def saturation_heads(loss: nn.Module) -> dict[str, nn.Module]:
+    """``{role: module}`` whose tanh heads :class:`HeadSaturation` watches for each network.
+
+    A network of its own is watched whole; a critic on a shared trunk
+    (:class:`~torchrl_dcrl.modules.SharedTrunk`) by its own head only, so ``oracle`` and
+    ``standard`` stay two readings when the critics are one module.
+    """
+    from torchrl_dcrl.modules.shared import SharedTrunk
+
+    out = {}
+    for role, network in loss.networks.items():
+        if isinstance(network, SharedTrunk) and role != "actor":
+            value_key = getattr(loss.tensor_keys, f"{role}_value")
+            out[role] = network.head(value_key)
+        else:
+            out[role] = network
+    return out
 
 
 def clip_grad_norms(

@@ -12,7 +12,12 @@ from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDic
 from torchrl_dcrl.training.agent import Agent
 from torchrl_dcrl.training.config import TrainConfig
 from torchrl_dcrl.training.faults import NonFiniteError
-from torchrl_dcrl.training.health import HeadSaturation, clip_grad_norms, network_parameters
+from torchrl_dcrl.training.health import (
+    HeadSaturation,
+    clip_grad_norms,
+    parameter_groups,
+    saturation_heads,
+)
 
 __all__ = ["make_optimizer", "minibatches", "slice_buffer", "update"]
 
@@ -77,9 +82,10 @@ def update(
 
     The advantages are computed with the parameters the update starts from; then one
     optimizer step per minibatch of :func:`minibatches`. Each network's gradient is clipped on
-    its own (``config.grad_clip``); the metrics hold each one's norm before clipping
-    (``grad_norm_<network>``) and the share of saturated units in each network's tanh head
-    (``saturation_<network>``, docs/training.md).
+    its own (``config.grad_clip``; networks that share a trunk are clipped as one group,
+    :func:`~torchrl_dcrl.training.health.parameter_groups`); the metrics hold each group's
+    norm before clipping (``grad_norm_<network>``) and the share of saturated units in each
+    network's tanh head (``saturation_<network>``, docs/training.md).
 
     Returns:
         The mean of every loss term and diagnostic over the optimizer steps.
@@ -93,8 +99,8 @@ def update(
         loss.value_estimator(batch)  # the dual advantage, before any step
     # only what the loss reads: indexing minibatches out of every recorded entry costs time
     batch = batch.select(*loss.in_keys, *loss.value_estimator.out_keys, "is_init", strict=False)
-    groups = network_parameters(loss)
-    saturation = HeadSaturation(loss.networks)
+    groups = parameter_groups(loss)  # networks that share a trunk are one group
+    saturation = HeadSaturation(saturation_heads(loss))
     per_network = config.grad_clip == "per_network"
     sums: dict[str, float] = {}
     count = 0
