@@ -287,6 +287,16 @@ PAYS_CANDIDATES = [
 PAYS_PROBE_METHODS = ("uaac", "dcrl")
 
 
+#: issue 42: each shared layout of ``--trunks`` beside the separate networks of its method
+#: (docs/results/trunks.md); the separate cells are the suites' own runs (:data:`SHARED`)
+TRUNK_LAYOUTS = {
+    "dcrl-critics": {"algo": "dcrl", "trunks": "critics"},
+    "dcrl-all": {"algo": "dcrl", "trunks": "all"},
+    "uaac-all": {"algo": "uaac", "trunks": "all"},
+}
+TRUNK_METHODS = {"dcrl": {"algo": "dcrl"}, "uaac": {"algo": "uaac"}, **TRUNK_LAYOUTS}
+
+
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
 #: image only; the others observe the heading too
 SUITES = {
@@ -403,6 +413,10 @@ SUITES = {
         CONTROL_GAMES,
         {"memoryless": MEMORYLESS, **{a: {"algo": a} for a in ("recurrent", "uaac", "dcrl")}},
     ),
+    # issue 42: the shared trunks on paper_a2c's protocol and games, on popgym, on Hopper-P
+    "trunks_a2c": Suite(a2c_defaults, 100_000, A2C_GAMES, image_only(TRUNK_METHODS)),
+    "trunks_popgym": Suite(popgym_defaults, 1_000_000, POPGYM_GAMES, TRUNK_METHODS),
+    "trunks_control": Suite(control_defaults, CONTROL_FRAMES, ["Hopper-P-v5"], TRUNK_METHODS),
     # issue 31: the one-change runs of the recurrent baseline's image-only DoorKey-5x5, where it
     # learned with no seed of paper_a2c's 5: each part of the input fix undone on its own
     "recurrent_doorkey": Suite(
@@ -489,6 +503,9 @@ SHARED = {
         m: ("paper_27", m) if TUNED[m] == "scale_layer" else ("paper_tuning", f"{m}-{TUNED[m]}")
         for m in PAPER_27_METHODS
     },
+    "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
+    "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
+    "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},

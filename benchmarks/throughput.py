@@ -1,6 +1,8 @@
 """End-to-end training frames/s: our recipes against torch-ac and sb3-contrib, side by side.
 
     python benchmarks/throughput.py [--frames 30000] [--rounds 3] [--only NAME,NAME]
+        [--record benchmarks/records/throughput/NAME.json]
+    python benchmarks/throughput.py --report RECORD.json [--doc docs/results/trunks.md]
 
 Every contender trains on the same env with matched settings (MiniGrid DoorKey-5x5, default 7x7
 view, 16 envs; PPO: 128 steps per env, 4 epochs, minibatch 256, recurrence 4; A2C: 8 steps per
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import re
 import statistics
 import subprocess
 import sys
@@ -102,12 +105,104 @@ RATIOS = [
 ]
 
 
+ROUND_LINE = re.compile(r"^  round (\d+)  (.+?)\s+(\d+) fps\s+([\d.]+) s  return (-?[\d.]+|nan)$")
+
+
+def parse_log(text: str) -> dict[str, list[dict]]:
+    """The rounds a run of this script printed, ``{contender: [{fps, wall, return}, ...]}``.
+
+    For a run that printed its rounds but was started without ``--record``.
+    """
+    results: dict[str, list[dict]] = {}
+    for line in text.splitlines():
+        match = ROUND_LINE.match(line.rstrip())
+        if match:
+            _, name, fps, wall, ret = match.groups()
+            results.setdefault(name.strip(), []).append(
+                {"fps": float(fps), "wall": float(wall), "return": float(ret)}
+            )
+    return results
+
+
+def machine() -> str:
+    """The processor, as /proc/cpuinfo names it, and the vector unit torch uses."""
+    import platform
+
+    import torch
+
+    model = platform.machine()
+    info = Path("/proc/cpuinfo")
+    if info.is_file():
+        names = [x for x in info.read_text().splitlines() if x.startswith("model name")]
+        model = names[0].split(":", 1)[1].strip() if names else model
+    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
+
+
+def table(record: dict) -> str:
+    """The markdown of a record: each contender's median frames/s and whole-process seconds,
+    the range over its rounds, and the ratios of :data:`RATIOS` it holds."""
+    results = record["results"]
+    median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
+    wall = {n: statistics.median(r["wall"] for r in rs) for n, rs in results.items()}
+    lines = [
+        f"`python benchmarks/throughput.py --frames {record['frames']} --rounds "
+        f"{record['rounds']}` on `{record['commit']}`, {record['date']}, {record['cpu']}; "
+        f"{ENV}, view 7x7, 16 envs; the contenders in alternation on a quiet machine.",
+        "",
+        "| contender | frames/s (median) | range over rounds | whole process, s (median) |",
+        "|---|---|---|---|",
+    ]
+    for name, rs in results.items():
+        fps = [r["fps"] for r in rs]
+        lines.append(
+            f"| {name} | {median[name]:,.0f} | {min(fps):,.0f}-{max(fps):,.0f} | {wall[name]:.1f} |"
+        )
+    lines += ["", "| ratio | frames/s | whole process | target |", "|---|---|---|---|"]
+    for a, b, label, target in RATIOS:
+        if a in median and b in median:
+            lines.append(
+                f"| {label.removesuffix(' (fps)').removesuffix(' (wall time)')} | "
+                f"{median[a] / median[b]:.2f} | {wall[b] / wall[a]:.2f} | {target or '-'} |"
+            )
+    return "\n".join(lines)
+
+
+def write_doc(doc: Path, record: dict, marker: str = "throughput:trunks") -> None:
+    """Put :func:`table` between ``<!-- marker -->`` and ``<!-- /marker -->`` of ``doc``."""
+    text = doc.read_text()
+    start, end = f"<!-- {marker} -->", f"<!-- /{marker} -->"
+    if start not in text or end not in text:
+        raise SystemExit(f"{doc} has no {start} ... {end} markers")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    doc.write_text(f"{head}{start}\n{table(record)}\n{end}{tail}")
+
+
+def commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                         capture_output=True)  # fmt: skip
+    dirty = subprocess.run(["git", "status", "--porcelain", "torchrl_dcrl", "recipes"], cwd=ROOT,
+                           text=True, capture_output=True).stdout.strip()  # fmt: skip
+    return out.stdout.strip() + ("+changes" if dirty else "")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30_000, help="timed frames per run")
     parser.add_argument("--rounds", type=int, default=3, help="runs of each contender")
     parser.add_argument("--only", default="", help="comma-separated contender names")
+    parser.add_argument("--record", type=Path, help="write every round here (JSON)")
+    parser.add_argument("--doc", type=Path, help="with --report: the page whose table to write")
+    parser.add_argument("--report", type=Path, help="render this record's table; train nothing")
     args = parser.parse_args()
+    if args.report:
+        record = json.loads(args.report.read_text())
+        if args.doc:
+            write_doc(args.doc, record)
+            print(f"wrote the table of {args.report} into {args.doc}")
+        else:
+            print(table(record))
+        return
     names = [n for n in CONTENDERS if not args.only or n in args.only.split(",")]
     missing = {n for n in names for p, mod in NEEDS.items()
                if n.startswith(p) and importlib.util.find_spec(mod) is None}  # fmt: skip
@@ -124,6 +219,10 @@ def main() -> None:
                 f"{result['fps']:7.0f} fps  {result['wall']:6.1f} s  return {result['return']:.3f}"
             )
             print(f"  round {round_ + 1}  {name:26s} {line}", flush=True)
+    if args.record:
+        record = {"commit": commit(), "date": time.strftime("%Y-%m-%d"), "cpu": machine(),
+                  "frames": args.frames, "rounds": args.rounds, "results": results}  # fmt: skip
+        args.record.write_text(json.dumps(record, indent=1) + "\n")
     median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
     wall = {n: statistics.median(r["wall"] for r in rs) for n, rs in results.items()}
     print("\nmedian frames/s (training), median whole-process seconds (start-up included)")

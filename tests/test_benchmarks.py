@@ -223,6 +223,28 @@ def test_paper_suites_read_the_image_only_and_share_cells_only_on_the_other_suit
         assert image not in r.overrides  # the other suites observe the heading too
 
 
+def test_trunk_suites_reuse_the_separate_runs_and_change_only_the_layout():
+    suite = vars(benchmark("suites"))
+    suites = suite["SUITES"]
+    for name, home, game, frames, view in (
+        ("trunks_a2c", "paper_a2c", "MiniGrid-DoorKey-5x5-v0", 100_000, 3),
+        ("trunks_control", "control", "Hopper-P-v5", 1_000_000, 3),
+    ):
+        assert suites[name][0] is suites[home][0] and suites[name][1] == suites[home][1]
+        methods = ["dcrl", "uaac", "dcrl-critics", "dcrl-all", "uaac-all"]
+        runs = suite["runs_of"](name, [game], methods, [2], frames, view)
+        assert [r.name for r in runs[:2]] == [
+            f"{home}/{game}/dcrl/seed2",
+            f"{home}/{game}/uaac/seed2",
+        ]
+        separate = {r.algo: set(r.overrides) for r in runs[:2]}
+        for r in runs[2:]:
+            assert r.name.startswith(f"{name}/{game}/") and r.algo in separate
+            # the same run as the separate one of its method, but for the layout
+            assert set(r.overrides) - separate[r.algo] == {("trunks", r.label.split("-")[1])}
+            assert separate[r.algo] <= set(r.overrides)
+
+
 def test_miniworld_suites_read_the_overhead_view_but_the_vector_cells_and_share_the_recurrent():
     suite = vars(benchmark("suites"))
     wallgap, frames = "MiniWorld-WallGap-v0", suite["MINIWORLD_FRAMES"]

@@ -24,9 +24,11 @@ from torchrl_dcrl.training import TrainConfig
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.config import ConfigError
 from torchrl_dcrl.training.health import (
+    HeadSaturation,
     clip_grad_norms,
     parameter_groups,
     saturation_heads,
+    tanh_heads,
 )
 
 ENV = "MiniGrid-DoorKey-5x5-v0"
@@ -95,11 +97,13 @@ def test_critic_terms_equal_the_standalone_critic_on_the_targets(trunks):
     with torch.no_grad():
         loss.value_estimator(batch)
     out = loss(batch)
-    # independent: the whole module (trunk + heads) run over the sequences on its own
-    with torch.no_grad(), set_recurrent_mode(True):
-        values = oracle(batch.select(*oracle.in_keys).clone())
+    # independent of how the loss shares the trunk: each critic as a module of its own (the
+    # trunk's modules, then that critic's head), run over the sequences on its own
     for critic in ("oracle", "standard"):
-        error = values[f"{critic}_value"] - batch[f"{critic}_value_target"]
+        view = TensorDictSequential(*oracle.trunk, oracle.head(f"{critic}_value"))
+        with torch.no_grad(), set_recurrent_mode(True):
+            value = view(batch.select(*view.in_keys).clone())[f"{critic}_value"]
+        error = value - batch[f"{critic}_value_target"]
         expected = 0.5 * error.pow(2).mean()
         torch.testing.assert_close(out[f"loss_critic_{critic}"], expected, rtol=1e-5, atol=1e-7)
 
@@ -236,21 +240,31 @@ def test_one_clip_group_per_set_of_networks_that_share_parameters():
         assert list(groups) == names
         every = [id(p) for ps in groups.values() for p in ps]
         assert len(every) == len(set(every)) == len({id(p) for p in loss.parameters()})
-    for p in loss.parameters():  # the "all" layout: one clip, as over one network
-        p.grad = torch.full_like(p, 1.0)
-    norms = clip_grad_norms(groups, max_norm=1.0)
-    clipped = torch.sqrt(sum(p.grad.pow(2).sum() for p in loss.parameters()))
-    assert norms["actor_oracle_standard"] == pytest.approx(norms["total"])
-    assert float(clipped) == pytest.approx(1.0, rel=1e-5)
+        for p in loss.parameters():
+            p.grad = torch.full_like(p, 1.0)
+        norms = clip_grad_norms(groups, max_norm=1.0)
+        for name, params in groups.items():  # each group to the clip on its own, once
+            expected = float(torch.sqrt(torch.tensor(float(sum(p.numel() for p in params)))))
+            assert norms[name] == pytest.approx(expected, rel=1e-5)
+            clipped = torch.sqrt(sum(p.grad.pow(2).sum() for p in params))
+            assert float(clipped) == pytest.approx(1.0, rel=1e-5)
 
 
-def test_saturation_reads_each_critics_own_head_on_a_shared_trunk():
-    env = make_small_env()
-    actor, critics, _ = networks("critics", env)
-    heads = saturation_heads(loss_of(actor, critics, critics))
-    assert heads["oracle"] is critics.head("oracle_value")
-    assert heads["standard"] is critics.head("standard_value")
-    assert heads["actor"] is actor
+@pytest.mark.parametrize("trunks", ["critics", "all"])
+def test_saturation_reads_each_critics_own_head_on_a_shared_trunk(trunks):
+    actor, critic, _, batch = rollout(trunks)
+    loss = loss_of(actor, critic, critic)
+    with torch.no_grad():
+        loss.value_estimator(batch)
+        (layer,) = tanh_heads(critic.head("oracle_value"))  # its Linear -> Tanh
+        layer.weight.mul_(1e3)  # the oracle head's units all saturate, no other head's
+    meter = HeadSaturation(saturation_heads(loss))
+    with meter, torch.no_grad():
+        loss(batch)  # on the loss's own path: the heads alone where the trunk is the actor's
+    fractions = meter.fractions()
+    assert set(fractions) == {"actor", "oracle", "standard"}
+    assert fractions["oracle"] > 0.9
+    assert fractions["standard"] < 0.5 and fractions["actor"] < 0.5
 
 
 @pytest.mark.parametrize(
@@ -298,9 +312,20 @@ def test_a_shared_trunk_run_resumes_with_its_weights_and_refuses_another_layout(
                 prog="a2c") == 0  # fmt: skip
     resumed = load_checkpoint(log_dir)
     assert resumed["frames"] > first["frames"]
-    for key in shared:  # still one tensor: the actor's trunk and the critic's moved together
-        actor_key = key.replace("oracle_critic_network.module.", "actor_network.module.0.module.")
-        torch.testing.assert_close(resumed["loss"][key], resumed["loss"][actor_key])
+    assert any(not torch.equal(first["loss"][k], resumed["loss"][k]) for k in shared)
     capsys.readouterr()
     assert main(defaults, ["--resume", str(log_dir), "--trunks", "separate"], prog="a2c") == 2
     assert "--trunks" in capsys.readouterr().err
+
+
+def test_a_critic_on_the_actors_trunk_needs_the_actor_to_record_and_a_synchronous_collector():
+    env = make_small_env()
+    actor, critic, _ = networks("all", env)
+    with pytest.raises(ValueError, match=r"pass that actor, RecordRecurrentStates\(\.\.\., actor"):
+        RecordRecurrentStates(critic, critic)  # it would record the actor's states again
+    other = make_actor(env.observation_spec, env.action_spec, observation_keys(env))
+    with pytest.raises(ValueError, match="pass that actor"):
+        RecordRecurrentStates(critic, critic, actor=other)
+    with pytest.raises(ConfigError, match="--trunks all .* --collector async"):
+        TrainConfig(env=ENV, algo="dcrl", trunks="all", collector="async").validate()
+    TrainConfig(env=ENV, algo="dcrl", trunks="critics", collector="async").validate()

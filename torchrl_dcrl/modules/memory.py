@@ -76,6 +76,14 @@ class RecordRecurrentStates:
         self, *critics: TensorDictModuleBase | None, actor: TensorDictModuleBase | None = None
     ) -> None:
         self.actor_states = recurrent_state_keys(actor)
+        on_actor = [c for c in critics if getattr(c, "actor_trunk", False)]
+        if on_actor and (actor is None or not on_actor[0].shares_trunk_with(actor)):
+            raise ValueError(
+                "a critic on the actor's trunk (make_actor_critic) reads the actor's recurrent "
+                "states, which the collector records while acting: pass that actor, "
+                "RecordRecurrentStates(..., actor=actor), so that they are checked and not "
+                "recorded again"
+            )
         memories = [critic_memory(c) for c in critics if c is not None]
         acting = {id(m) for m in actor.modules()} if actor is not None else set()
         self.memories = []

@@ -60,6 +60,9 @@ class SharedTrunk(TensorDictSequential):
         trunk: the modules of the trunk, in order; the last writes :attr:`features_key`.
         heads: ``{value key: head}``; each head reads :attr:`features_key` (and, for an oracle
             head, the state) and writes its value key.
+        actor_trunk: the trunk is an actor's (:func:`make_actor_critic`): its recurrent states
+            are the actor's, recorded while acting, and
+            :class:`~torchrl_dcrl.modules.RecordRecurrentStates` must be told the actor.
 
     Examples:
         >>> import torch
@@ -75,11 +78,15 @@ class SharedTrunk(TensorDictSequential):
         self,
         trunk: Sequence[TensorDictModuleBase],
         heads: Mapping[NestedKey, TensorDictModuleBase],
+        *,
+        actor_trunk: bool = False,
     ) -> None:
         if not trunk or not heads:
             raise ValueError("a SharedTrunk needs trunk modules and at least one head")
         super().__init__(*trunk, *heads.values())
         self._trunk_length = len(trunk)
+        #: whether the trunk is an actor's, whose recurrent states the collector records
+        self.actor_trunk = actor_trunk
         self.value_keys = list(heads)
         self.features_key = trunk[-1].out_keys[0]
         # not a submodule: the same modules are already registered once, in self.module
@@ -242,4 +249,4 @@ def make_actor_critic(
         critics, f"{name}_features", observation_spec, hidden, embedding, encoder, state_key,
         name,
     )  # fmt: skip
-    return actor, SharedTrunk(trunk, heads)
+    return actor, SharedTrunk(trunk, heads, actor_trunk=True)

@@ -63,7 +63,8 @@ class DualCriticLoss(LossModule):
     reach only the actor and each critic term only its own critic; where networks share a
     trunk (:mod:`torchrl_dcrl.modules.shared`: the same module in both critic slots, or a
     critic on the actor's trunk), every term that reads the trunk reaches it, and the shared
-    module runs once per call. The networks are held as
+    module runs once in the loss's pass (a DualGAE the loss runs, when the batch has no
+    advantage yet, is a pass of its own, without grad). The networks are held as
     ordinary submodules (not TorchRL's functional parameters): ``loss.parameters()`` is what an
     optimizer needs. As every TorchRL loss in 0.15, ``forward`` runs in recurrent mode, so LSTM
     networks process ``[B, T]`` sequences from their stored initial state, resetting at
@@ -558,7 +559,8 @@ class DualCriticLoss(LossModule):
             else:
                 fix = (
                     "record the critics' states on each collected batch with "
-                    "torchrl_dcrl.modules.RecordRecurrentStates(oracle_critic, standard_critic)"
+                    "torchrl_dcrl.modules.RecordRecurrentStates(oracle_critic, standard_critic, "
+                    "actor=actor)"
                 )
             raise KeyError(f"DualCriticLoss: the batch has no {missing} for the {name}; {fix}")
 

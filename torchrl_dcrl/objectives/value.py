@@ -124,7 +124,7 @@ def critic_outputs(
             f"the critic writing {value_key!r} reads {missing} which the input tensordict does "
             "not hold; recurrent critics need their hidden state recorded at every step: "
             "record them with torchrl_dcrl.modules.RecordRecurrentStates(oracle_critic, "
-            "standard_critic) on each collected batch, or collect with "
+            "standard_critic, actor=actor) on each collected batch, or collect with "
             "collector_policy(actor, oracle_critic, standard_critic)"
         )
     root = tensordict.select(*network.in_keys, strict=False)

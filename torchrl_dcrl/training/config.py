@@ -306,6 +306,13 @@ class TrainConfig:
                 f"--trunks {self.trunks} is for {_either(TRUNK_ALGORITHMS[self.trunks])}, not "
                 f"--algo {self.algo}: {TRUNK_REASONS[self.trunks]}"
             )
+        if self.trunks == "all" and self.collector == "async":
+            raise ConfigError(
+                "--trunks all reads the critics' values from the actor's recurrent states, and "
+                "--collector async records those with weights one update old: the critics' "
+                "targets would start from states their trunk no longer gives. Use --collector "
+                "single, multi or ray, or --trunks critics"
+            )
         if self.collector == "ray":
             require_ray("--collector ray")
         if self.collector in ("multi", "ray") and self.num_envs % self.num_workers:
