@@ -487,5 +487,5 @@ def test_identity_settings_are_those_that_shape_the_run():
         "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
         "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
         "hidden_size", "grid_coding", "embedding_norm", "memory", "trunks", "observation_keys",
-        "seed", "gamma", "lmbda", "sequence_length",
+        "seed", "gamma", "lmbda", "sequence_length", "state_dial",
     }  # fmt: skip

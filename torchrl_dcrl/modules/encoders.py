@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import torch
 from torch import nn
-from torchrl.data import TensorSpec
+from torchrl.data import TensorSpec, Unbounded
 
 __all__ = [
     "EMBEDDING_NORMS",
@@ -17,6 +17,7 @@ __all__ = [
     "ObservationEncoder",
     "VectorEncoder",
     "code_bounds",
+    "is_conditioned_grid",
     "orthogonal_init",
 ]
 
@@ -267,8 +268,20 @@ def _is_code_grid(spec: TensorSpec) -> bool:
     return bool(high.max() < PIXEL_HIGH)
 
 
+def is_conditioned_grid(spec: TensorSpec) -> bool:
+    """Whether ``spec`` is a floating-point ``[W, H, C]`` grid with an ``Unbounded`` spec.
+
+    That is what the state dials hand on (:mod:`torchrl_dcrl.envs.dials`): a grid already
+    conditioned, any number of channels, which the grid encoder reads as it is.
+    """
+    return len(spec.shape) == 3 and spec.dtype.is_floating_point and isinstance(spec, Unbounded)
+
+
 def _branch(key: str, spec: TensorSpec, grid_coding: str) -> nn.Module:
     shape = spec.shape
+    if is_conditioned_grid(spec):  # the floats go to the convolutions as they are
+        channels = shape[-1]
+        return GridEncoder(shape[0], shape[1], [0] * channels, [1] * channels, coding="raw")
     if _is_code_grid(spec):
         return GridEncoder(shape[0], shape[1], *code_bounds(spec), coding=grid_coding)
     if len(shape) == 3 and shape[-1] in (1, 3, 4):

@@ -11,6 +11,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_dcrl.envs import make_env
+from torchrl_dcrl.envs.dials import add_state_dial
 from torchrl_dcrl.keys import STATE_KEY, privileged_state_keys
 from torchrl_dcrl.modules import (
     LinearDecay,
@@ -169,7 +170,8 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
 
     ``env`` may be an env, or a factory called as ``env(num_envs=1, seed=config.seed)``; without
-    it, ``config.env`` by id. A probe built here gives the specs and is closed again.
+    it, ``config.env`` by id (with ``config.state_dial`` on its state). A probe built here gives
+    the specs and is closed again.
 
     Examples:
         >>> from torchrl_dcrl.envs import make_env
@@ -182,6 +184,8 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     if not isinstance(env, EnvBase):
         if env is None:
             probe = make_env(config.env, num_envs=1, seed=config.seed, **env_kwargs(config))
+            if config.state_dial:  # the critics read the dialed state's spec
+                add_state_dial(probe, config.state_dial, config.seed)
         else:
             probe = env(num_envs=1, seed=config.seed)
         try:

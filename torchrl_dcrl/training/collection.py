@@ -22,6 +22,7 @@ from torchrl.envs import EnvBase
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_dcrl.envs import check_env, make_env
+from torchrl_dcrl.envs.dials import add_state_dial
 from torchrl_dcrl.modules import recurrent_primers
 from torchrl_dcrl.training.agent import Agent
 from torchrl_dcrl.training.config import TrainConfig, env_kwargs
@@ -76,14 +77,23 @@ def env_factory(
         TypeError: ``env`` is an env instance, or not callable.
     """
     if env is None:
-        return partial(_suite_env, config.env, config.device, env_kwargs(config, statistics))
-    if isinstance(env, EnvBase) or not callable(env):
+        factory = partial(_suite_env, config.env, config.device, env_kwargs(config, statistics))
+    elif isinstance(env, EnvBase) or not callable(env):
         raise TypeError(
             f"env must be a factory, got a {type(env).__name__}: the loop builds its envs "
             "itself (collection, evaluation, resume), so pass "
             "env=lambda num_envs, seed: make_my_env(num_envs, seed) (docs/envs.md)"
         )
-    return partial(_user_env, env, needs_state=config.algo != "recurrent")
+    else:
+        factory = partial(_user_env, env, needs_state=config.algo != "recurrent")
+    if config.state_dial:
+        return partial(_dialed_env, factory, config.state_dial)
+    return factory
+
+
+def _dialed_env(factory: EnvFactory, dial: str, *, num_envs: int, seed: int) -> EnvBase:
+    """An env of ``factory`` with ``dial`` (``"noise=0.3"``) on its privileged state."""
+    return add_state_dial(factory(num_envs=num_envs, seed=seed), dial, seed)
 
 
 def make_primed_env(factory: EnvFactory, num_envs: int, seed: int, policy=None) -> EnvBase:

@@ -202,6 +202,15 @@ class TrainConfig:
         identity=True,
         default="separate",
     )
+    state_dial: str = _help(
+        "a dial of the privileged state's quality, '<dial>=<level>' (torchrl_dcrl.envs.dials): "
+        "noise=SIGMA (Gaussian, in units of each channel's range), distractors=N (channels of "
+        "noise appended), scale=FACTOR, mask=FRACTION (entries zeroed, the same all run); "
+        "empty: none",
+        group=METHOD,
+        identity=True,
+        default="",
+    )
     observation_keys: str = _help(
         "comma-separated observations the networks read (default: all the env gives; "
         "'observation' alone on MiniGrid drops the heading, as the authors' code reads the "
@@ -306,6 +315,13 @@ class TrainConfig:
                 f"--trunks {self.trunks} is for {_either(TRUNK_ALGORITHMS[self.trunks])}, not "
                 f"--algo {self.algo}: {TRUNK_REASONS[self.trunks]}"
             )
+        if self.state_dial:
+            from torchrl_dcrl.envs.dials import make_dial
+
+            try:
+                make_dial(self.state_dial)
+            except ValueError as err:
+                raise ConfigError(f"--state-dial: {err}") from None
         if self.trunks == "all" and self.collector == "async":
             raise ConfigError(
                 "--trunks all reads the critics' values from the actor's recurrent states, and "
