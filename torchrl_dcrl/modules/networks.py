@@ -403,6 +403,32 @@ def make_oracle_critic(
         True
     """
     specs = input_specs(observation_spec, observation_keys)
+    history = history_modules(name, specs, embedding, hidden, encoder, memory)
+    head = oracle_head(
+        observation_spec, f"{name}_features", value_key, embedding=embedding, hidden=hidden,
+        name=name, encoder=encoder, state_key=state_key,
+    )  # fmt: skip
+    return TensorDictSequential(*history, *head)
+
+
+def oracle_head(
+    observation_spec: Composite,
+    features_key: NestedKey,
+    value_key: NestedKey = "oracle_value",
+    *,
+    embedding: int = 64,
+    hidden: int = 64,
+    name: str = "oracle",
+    encoder: Mapping[str, Any] | None = None,
+    state_key: NestedKey = STATE_KEY,
+) -> list[TensorDictModule]:
+    """What ``V(h, s)`` adds to a history's features: a state embedding, then the value head.
+
+    The state encoder (no recurrence) reads ``state_key`` and writes
+    ``<name>_state_embedding``; the head reads ``features_key`` beside it and writes
+    ``value_key``. :func:`make_oracle_critic` puts it after its own history, the shared
+    layouts (:mod:`torchrl_dcrl.modules.shared`) after a shared trunk's.
+    """
     state = TensorDictModule(
         state_encoder(observation_spec, embedding, encoder, state_key),
         [state_key],
@@ -410,11 +436,10 @@ def make_oracle_critic(
     )
     head = TensorDictModule(
         Concat(value_head(hidden + embedding)),
-        [f"{name}_features", f"{name}_state_embedding"],
+        [features_key, f"{name}_state_embedding"],
         [value_key],
     )
-    history = history_modules(name, specs, embedding, hidden, encoder, memory)
-    return TensorDictSequential(*history, state, head)
+    return [state, head]
 
 
 def make_state_critic(

@@ -29,13 +29,12 @@ from torchrl.modules import ProbabilisticActor
 
 from torchrl_dcrl.keys import STATE_KEY
 from torchrl_dcrl.modules.networks import (
-    Concat,
     history_modules,
     input_specs,
+    oracle_head,
     policy_actor,
     policy_head,
     refuse_privileged,
-    state_encoder,
     value_head,
 )
 
@@ -141,17 +140,18 @@ def _heads(
         if kind == "standard":  # V(h): the trunk's features alone
             heads[value_key] = TensorDictModule(value_head(hidden), [features], [value_key])
             continue
-        state = TensorDictModule(
-            state_encoder(observation_spec, embedding, encoder, state_key),
-            [state_key],
-            [f"{name}_state_embedding"],
+        heads[value_key] = TensorDictSequential(
+            *oracle_head(
+                observation_spec,
+                features,
+                value_key,
+                embedding=embedding,
+                hidden=hidden,
+                name=name,
+                encoder=encoder,
+                state_key=state_key,
+            )  # fmt: skip
         )
-        head = TensorDictModule(
-            Concat(value_head(hidden + embedding)),
-            [features, f"{name}_state_embedding"],
-            [value_key],
-        )
-        heads[value_key] = TensorDictSequential(state, head)
     return heads
 
 
