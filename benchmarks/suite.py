@@ -13,17 +13,17 @@ are defined in ``suites.py``, their runs' layout and records in ``records.py``, 
 made of them in ``report.py``; this file is the command line. Seeds come
 first in the order, so a partial suite covers every game. Each run writes its own log dir
 ``<out>/<suite>/<game>/<method>/seed<k>``; a run whose ``summary.json`` exists is skipped and an
-interrupted one resumes from its checkpoint, so a killed suite loses little. With
-``--records DIR`` (the results pages' commands use ``benchmarks/records``) each finished run's
-summary and training curves are also kept in DIR, a slim mirror of ``--out`` small enough to
-commit, and restored from it into ``--out`` first: a suite survives losing its run directories,
-and its tables can be re-made on a fresh clone with ``--report-only``. The
-report, ``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean
-training return of the last 100 episodes at the budget and the evaluation return without the
-state, each as mean +- standard error over seeds, the learning speed (the mean height of the
-training-return curve) and, per seed, the frames the curve takes to first reach 0.8; the PPO
-suites also give the return at 1e5 frames (:data:`EARLY`, the paper's other PPO column) and
-the POPGym suites POPGym's MMER.
+interrupted one resumes from its checkpoint, so a killed suite loses little. With ``--records
+DIR`` (the results pages' commands use ``benchmarks/records``) each finished run's summary and
+training curves are also kept in DIR as the run finishes, a slim mirror of ``--out`` small
+enough to commit, and restored from it into ``--out`` first: a suite survives losing its run
+directories, and its tables can be re-made on a fresh clone with ``--report-only``. The report,
+``<out>/<suite>/results.md`` and ``curves.png``, gives per game and averaged the mean training
+return of the last 100 episodes at the budget and the evaluation return without the state, each
+as mean +- standard error over seeds, the learning speed (the mean height of the training-return
+curve) and, per seed, the frames the curve takes to first reach 0.8; the PPO suites also give
+the return at 1e5 frames (:data:`EARLY`, the paper's other PPO column) and the POPGym suites
+POPGym's MMER.
 """
 
 from __future__ import annotations
@@ -38,11 +38,21 @@ from suites import DEFAULT_VIEW, SUITES, runs_of
 from torchrl_dcrl.training.sweep import run_sweep
 
 
-def run_all(suite, games, methods, seeds, frames, out: Path, view: int, threads: int) -> list[str]:
-    """Run every unfinished cell (on Ray, one run per core, if installed); the failures."""
+def run_all(
+    suite, games, methods, seeds, frames, out: Path, view: int, threads: int,
+    cpus: int | None = None, records: Path | None = None,
+) -> list[str]:  # fmt: skip
+    """Run every unfinished cell (on Ray, one run per core or ``cpus // threads`` at once, if
+    installed); the failures. With ``records``, each run's record is kept as it finishes."""
     base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
     runs = runs_of(suite, games, methods, seeds, frames, view)
-    rows = run_sweep(runs, base, out, cpus_per_run=max(1, threads), table_dir=out / suite)
+    on_finished = (
+        (lambda: keep(out, records, suite, games, methods, frames, view)) if records else None
+    )
+    rows = run_sweep(
+        runs, base, out, cpus_per_run=max(1, threads), num_cpus=cpus, table_dir=out / suite,
+        on_finished=on_finished,
+    )  # fmt: skip
     return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
 
 
@@ -72,6 +82,13 @@ def main() -> None:
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (and CPUs) per run")
     parser.add_argument(
+        "--cpus",
+        type=int,
+        default=0,
+        help="CPUs of the local Ray cluster (default: every core): --cpus 1 runs one run at a "
+        "time and leaves the other core free",
+    )
+    parser.add_argument(
         "--doc",
         default="",
         metavar="MD",
@@ -100,8 +117,9 @@ def main() -> None:
     try:
         if not args.report_only:
             for failure in run_all(
-                args.suite, games, methods, seeds, frames, out, view, args.threads
-            ):
+                args.suite, games, methods, seeds, frames, out, view, args.threads,
+                args.cpus or None, records,
+            ):  # fmt: skip
                 print(f"FAILED {failure}")
     finally:  # an interrupted suite keeps what finished too
         if records and (n := keep(out, records, args.suite, games, methods, frames, view)):

@@ -150,6 +150,26 @@ def test_suite_runs_sequentially_without_ray(tmp_path):
     assert config["beta_schedule"] == "adaptive" and config["seed"] == 3
 
 
+def test_suite_keeps_each_runs_record_as_it_finishes_not_only_at_the_end(tmp_path, monkeypatch):
+    # a machine lost with its run directories loses no finished run: the record of each run is
+    # copied when that run ends, while the sweep goes on
+    suite = benchmark("suite")
+    game, out, records = "MiniGrid-DoorKey-5x5-v0", tmp_path / "runs", tmp_path / "records"
+    seen = []
+
+    def fake_sweep(runs, base, out_dir, *, on_finished, num_cpus, **_):
+        assert num_cpus == 1
+        for run in runs:
+            _write_summary((out_dir / run.name).parent, run.seed, 0.5, 0.5)
+            on_finished()
+            seen.append(sorted(p.parent.name for p in records.rglob("summary.json")))
+        return []
+
+    monkeypatch.setattr(suite, "run_sweep", fake_sweep)
+    suite.run_all("a2c", [game], ["dcrl"], [0, 1], 100_000, out, 3, 1, 1, records)
+    assert seen == [["seed0"], ["seed0", "seed1"]]
+
+
 def _write_summary(
     cell: Path, seed: int, train: float, evaluate: float, fps: float | None = None
 ) -> None:

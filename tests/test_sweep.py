@@ -83,6 +83,13 @@ def test_an_invalid_run_config_is_named_before_anything_runs(tmp_path):
     assert not (tmp_path / "results.csv").exists()
 
 
+def test_a_cluster_too_small_for_one_run_is_refused_before_anything_runs(tmp_path):
+    runs = make_grid([ENV], ["dcrl"], [0])
+    with pytest.raises(ConfigError, match="num_cpus=1 has no room for one run of cpus_per_run=2"):
+        run_sweep(runs, BASE, tmp_path, cpus_per_run=2, num_cpus=1)
+    assert not (tmp_path / "results.csv").exists()
+
+
 def test_checkpoint_returns_average_each_window(tmp_path):
     scalars = tmp_path / "metrics" / "scalars" / "train"
     scalars.mkdir(parents=True)
@@ -137,7 +144,14 @@ def ray_cluster():
 @pytest.mark.xdist_group("ray")  # one local Ray cluster at a time (pytest -n)
 def test_two_run_sweep_writes_its_table_and_a_rerun_redoes_nothing(ray_cluster, tmp_path):
     runs = make_grid([ENV], ["dcrl", "uaac"], [0])
-    rows = run_sweep(runs, BASE, tmp_path, progress=False)
+    # the summaries on disk each time on_finished is called, once per run as it ends (two runs
+    # at once may both be on disk at the first call)
+    finished = []
+    rows = run_sweep(
+        runs, BASE, tmp_path, progress=False,
+        on_finished=lambda: finished.append(len(list(tmp_path.rglob("summary.json")))),
+    )  # fmt: skip
+    assert len(finished) == 2 and 1 <= finished[0] <= finished[1] == 2
     assert [(r["algo"], r["status"], r["attempts"]) for r in rows] == [
         ("dcrl", "finished", 1),
         ("uaac", "finished", 1),

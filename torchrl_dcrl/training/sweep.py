@@ -17,7 +17,7 @@ import json
 import math
 import time
 import traceback
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -200,9 +200,11 @@ def run_sweep(
     *,
     address: str = "",
     cpus_per_run: int = 1,
+    num_cpus: int | None = None,
     retries: int = 1,
     progress: bool = True,
     table_dir: str | Path | None = None,
+    on_finished: Callable[[], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``runs`` as Ray tasks (finished ones are read back, not rerun) and tabulate them.
 
@@ -214,9 +216,14 @@ def run_sweep(
         out: the sweep's directory; runs log below it, the table is written in it.
         address: a Ray cluster to join; empty starts a local one sized to this machine.
         cpus_per_run: CPUs (and torch threads) each run reserves.
+        num_cpus: the CPUs of the local cluster (default: this machine's cores), so that
+            ``num_cpus // cpus_per_run`` runs go at once and the rest of the machine is free
+            for other work; ignored when joining ``address``.
         retries: how many times a failed run is tried again.
         progress: show a progress bar over runs.
         table_dir: where ``results.csv`` and ``results.json`` go (default: ``out``).
+        on_finished: called after each run ends (finished or failed), once its row is
+            written: e.g. to copy the run's record somewhere that outlives ``out``.
 
     Returns:
         One row per run (the content of ``results.json``), in the order of ``runs``.
@@ -225,6 +232,10 @@ def run_sweep(
         ConfigError: a run's config is invalid (named), or ``address`` is given and Ray is
             missing.
     """
+    if num_cpus is not None and num_cpus < cpus_per_run:
+        raise ConfigError(
+            f"num_cpus={num_cpus} has no room for one run of cpus_per_run={cpus_per_run}"
+        )
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
     table_dir = Path(table_dir) if table_dir is not None else out
@@ -249,10 +260,16 @@ def run_sweep(
     desc = "sweep (sequential: no Ray)" if here else None
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", disable=not progress,
                desc=desc)  # fmt: skip
-    run_all = _run_here if here else partial(_run_on_ray, address=address)
+    run_all = _run_here if here else partial(_run_on_ray, address=address, num_cpus=num_cpus)
+
+    def write() -> None:
+        _write(rows, table_dir)
+        if on_finished is not None:
+            on_finished()
+
     try:
         run_all(todo, configs, rows, bar, cpus_per_run=cpus_per_run, retries=retries,
-                write=lambda: _write(rows, table_dir))  # fmt: skip
+                write=write)  # fmt: skip
     finally:
         bar.close()
         _write(rows, table_dir)
@@ -313,10 +330,19 @@ def _run_here(todo, configs, rows, bar, *, cpus_per_run: int, retries: int, writ
 
 
 def _run_on_ray(
-    todo, configs, rows, bar, *, cpus_per_run: int, retries: int, write, address: str
+    todo,
+    configs,
+    rows,
+    bar,
+    *,
+    cpus_per_run: int,
+    retries: int,
+    write,
+    address: str,
+    num_cpus: int | None = None,
 ) -> None:
     """Run ``todo`` as Ray tasks, as many at once as the cluster has room for."""
-    ray = init_ray(address)
+    ray = init_ray(address, num_cpus)
     task = ray.remote(num_cpus=cpus_per_run, max_calls=1, max_retries=0)(execute)
     attempts = dict.fromkeys(todo, 0)
     pending: dict[Any, SweepRun] = {}
