@@ -654,7 +654,9 @@ def test_the_control_verdict_reads_the_probability_of_improvement_not_a_mean_ove
     assert [(r["seeds"], verdict.verdict_of(r)) for r in two] == [(2, "-"), (2, "-")]
 
 
-@pytest.mark.parametrize("name", ["aggregate", "pays", "probe_networks", "tuning", "verdict"])
+@pytest.mark.parametrize(
+    "name", ["aggregate", "pays", "probe_networks", "trunks", "tuning", "verdict"]
+)
 def test_the_benchmark_modules_examples_run(name):
     import doctest
 
@@ -1032,3 +1034,47 @@ def test_p_across_games_on_one_game_is_riables_p_within_it(monkeypatch):
     y = np.zeros_like(x)
     across, within = aggregate.improvement_across_games(x, y), aggregate.improvement(x, y)
     assert across.high - across.low > 2 * (within.high - within.low)
+
+
+def test_the_trunks_study_judges_each_layout_against_its_own_methods_separate_networks(tmp_path):
+    trunks = benchmark("trunks")
+    games = benchmark("suites").SUITES["trunks_a2c"].games
+    # the separate cells are paper_a2c's own runs (suites.SHARED); dcrl-all beats DCRL's
+    # separate networks on every game and seed, dcrl-critics ties it, uaac-all is 0.1 below
+    # UAAC on 5 games of 8 and above on 3: P = 0.375, whose interval over resampled games
+    # reaches above 0.5 (level) while runs within games alone would call it worse
+    values = {("paper_a2c", "dcrl"): 0.5, ("paper_a2c", "uaac"): 0.6}
+    for game_index, game in enumerate(games):
+        below = -0.1 if game_index < 5 else 0.1
+        cells = {
+            **values,
+            ("trunks_a2c", "dcrl-all"): 0.7,
+            ("trunks_a2c", "dcrl-critics"): 0.5,
+            ("trunks_a2c", "uaac-all"): 0.6 + below,
+        }
+        for (suite, method), value in cells.items():
+            for seed in (0, 1, 2):
+                _write_summary(tmp_path / suite / game / method, seed, value, value)
+    found = trunks.rows(tmp_path, None, ["trunks_a2c"])
+    by_layout = {r["layout"]: r for r in found}
+    assert {r["layout"]: r["separate"] for r in found} == {
+        "dcrl-critics": "dcrl", "dcrl-all": "dcrl", "uaac-all": "uaac"
+    }  # fmt: skip
+    verdicts = [trunks.verdict_of(by_layout[k]) for k in ("dcrl-all", "dcrl-critics", "uaac-all")]
+    assert verdicts == ["better", "level", "level"]
+    p = by_layout["uaac-all"]["p"][0]
+    assert p.value == pytest.approx(0.375) and p.low < 0.5 < p.high
+    x = np.array([[0.5 if i < 5 else 0.7 for i in range(8)]] * 3)
+    assert benchmark("aggregate").improvement(x, np.full((3, 8), 0.6)).against(0.5) == "worse"
+    text = trunks.table(found)
+    row = next(line for line in text.splitlines() if "`dcrl-all`" in line)
+    assert "| `dcrl` | 3 x 8 | **better** | 1.000 [1.000, 1.000] | 1.000-1.000 |" in row
+    assert row.endswith("| +0.200 [+0.200, +0.200] |")
+    # a layout without runs is left out, and at two seeds there is no verdict
+    for path in tmp_path.glob("trunks_a2c/*/dcrl-critics"):
+        shutil.rmtree(path)
+    for path in tmp_path.glob("trunks_a2c/*/dcrl-all/seed2"):
+        shutil.rmtree(path)
+    found = trunks.rows(tmp_path, None, ["trunks_a2c"])
+    assert [r["layout"] for r in found] == ["dcrl-all", "uaac-all"]
+    assert trunks.verdict_of(found[0]) == "-"

@@ -1,0 +1,134 @@
+"""Issue 42's learning study: each shared-trunk layout against the same method's separate
+networks, by the rule docs/results/trunks.md pre-registered.
+
+    python benchmarks/trunks.py --records benchmarks/records --doc docs/results/trunks.md
+
+For each suite of :data:`STUDY` (``suites.trunks_*``: paper_a2c's protocol and games, popgym's,
+Hopper-P) and each layout of ``suites.TRUNK_LAYOUTS`` (DCRL with ``critics``, DCRL with
+``all``, UAAC with ``all``), over the (game, seed) pairs both cells finished:
+``P(layout > separate)`` of the final training return with games and runs resampled
+(``aggregate.improvement_across_games``; with one task, the runs only) at each of
+``aggregate.BOOTSTRAP_SEEDS``, its verdict by ``aggregate.stable_verdict`` against 0.5, and
+where the games share a scale the mean difference (games and runs resampled). The separate
+cells are the suites' own runs (``suites.SHARED``). The table goes between the page's
+``<!-- suite:trunks_learning -->`` markers. Nothing here trains: the runs are ``suite.py``'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
+from records import load_cells, restore
+from report import common_seeds, one_scale, score_matrix, split_doc
+from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS
+
+#: suite -> how the table names it
+STUDY = {
+    "trunks_a2c": "MiniGrid, paper's A2C protocol, 8 games",
+    "trunks_popgym": "POPGym, PPO 1e6 frames, 6 envs",
+    "trunks_control": "Hopper-P, PPO 1e6 frames",
+}
+#: a verdict needs this many seeds of both cells (as verdict.py's MIN_P_SEEDS)
+MIN_SEEDS = 3
+
+
+def separate_of(layout: str) -> str:
+    """The separate-networks cell a layout is judged against: its method's own.
+
+    Examples:
+        >>> separate_of("dcrl-all")
+        'dcrl'
+    """
+    return TRUNK_LAYOUTS[layout]["algo"]
+
+
+def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
+    """One row per (suite, layout) with both cells' common seeds; a layout not run is left out."""
+    found = []
+    for suite in suites:
+        _, frames, games, methods = SUITES[suite]
+        if records:
+            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        for layout in TRUNK_LAYOUTS:
+            separate = separate_of(layout)
+            seeds = common_seeds(cells, games, [layout, separate])
+            if not seeds:
+                continue
+            x, y = (
+                score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
+                for m in (layout, separate)
+            )
+            row = {"suite": suite, "layout": layout, "separate": separate, "seeds": len(seeds)}
+            row["games"] = len(games)
+            if len(seeds) >= 2:
+                row["p"] = [improvement_across_games(x, y, seed) for seed in BOOTSTRAP_SEEDS]
+                row["difference"] = unpaired_difference(x, y) if one_scale(games) else None
+            found.append(row)
+    return found
+
+
+def verdict_of(row: dict) -> str:
+    """The pre-registered verdict: ``P(layout > separate)`` against 0.5 at every bootstrap
+    seed; ``-`` below :data:`MIN_SEEDS` seeds.
+
+    Examples:
+        >>> from aggregate import Estimate
+        >>> low = Estimate(0.3, 0.2, 0.45, "games and runs")
+        >>> verdict_of({"seeds": 5, "p": [low, low]})
+        'worse'
+        >>> verdict_of({"seeds": 2, "p": [low]})
+        '-'
+    """
+    if row["seeds"] < MIN_SEEDS:
+        return "-"
+    return stable_verdict(row["p"], 0.5)
+
+
+def table(found: list[dict]) -> str:
+    """The learning table, markdown (a sentence while no layout has runs)."""
+    if not found:
+        return "No layout has runs yet.\n"
+    lines = [
+        "| suite | layout | against | seeds x games | verdict | P(layout > separate), games "
+        f"and runs resampled | its lower ends over bootstrap seeds {BOOTSTRAP_SEEDS[0]}-"
+        f"{BOOTSTRAP_SEEDS[-1]} | layout minus separate, training return, each cell's runs "
+        "resampled on their own |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in found:
+        name = f"{STUDY.get(row['suite'], row['suite'])} (`{row['suite']}`)"
+        pair = f"`{row['layout']}` | `{row['separate']}`"
+        head = f"| {name} | {pair} | {row['seeds']} x {row['games']}"
+        if "p" not in row:
+            lines.append(f"{head} | - | - | - | - |")
+            continue
+        lows = [e.low for e in row["p"]]
+        difference = row["difference"].text() if row["difference"] else "- (one task)"
+        lines.append(
+            f"{head} | **{verdict_of(row)}** | {row['p'][0].text(3, False)} | "
+            f"{min(lows):.3f}-{max(lows):.3f} | {difference} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="runs/suites")
+    parser.add_argument("--records", default="", metavar="DIR")
+    parser.add_argument("--doc", default="", metavar="MD")
+    args = parser.parse_args()
+    if args.doc:
+        split_doc(Path(args.doc), "trunks_learning")  # a bad --doc fails now
+    found = rows(Path(args.out), Path(args.records) if args.records else None)
+    text = table(found)
+    print(text)
+    if args.doc:
+        head, tail = split_doc(Path(args.doc), "trunks_learning")
+        Path(args.doc).write_text(f"{head}\n{text.strip()}\n{tail}")
+
+
+if __name__ == "__main__":
+    main()
