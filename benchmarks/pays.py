@@ -15,7 +15,7 @@ from pathlib import Path
 
 from records import load_cells, restore
 from report import split_doc
-from suites import DEFAULT_VIEW, PAYS_CANDIDATES, PAYS_PROBE_METHODS, SUITES
+from suites import DEFAULT_VIEW, PAYS_CANDIDATES, PAYS_KNOWN, PAYS_PROBE_METHODS, SUITES
 
 #: part 1's rule (docs/results/when_dcrl_pays.md): a game is learned when its best run scores
 #: at least LEARNED; it is saturated when every run ends at or above SATURATED x the best run
@@ -26,7 +26,7 @@ MOST = 8
 #: tier 2 runs on the games whose best 1e5 run reached this, below LEARNED
 TIER2_FLOOR = 0.05
 #: the held-out game of paper_27 that discriminated there, added to the probed ones
-KNOWN = ["MiniGrid-DistShift1-v0"]
+KNOWN = PAYS_KNOWN
 
 
 def discriminates(scores: list[float]) -> dict[str, object]:

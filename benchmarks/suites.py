@@ -285,6 +285,13 @@ PAYS_CANDIDATES = [
 ]
 #: the probe's methods: DCRL and UAAC at the default conditioning (issue 40: "a cheap probe")
 PAYS_PROBE_METHODS = ("uaac", "dcrl")
+#: issue 40 part 2 onward: the probed games that discriminate, as benchmarks/pays.py's
+#: pre-registered rule picks them from pays_probe's records once every candidate is probed (a
+#: test checks the list against the records; empty until then), then DistShift1
+PAYS_GAMES: list[str] = []
+PAYS_KNOWN = ["MiniGrid-DistShift1-v0"]
+#: part 2's methods, each under each of the four conditionings
+PAYS_METHODS = ("recurrent", "aac", "uaac", "dcrl")
 
 
 #: issue 42: each shared layout of ``--trunks`` beside the separate networks of its method
@@ -461,6 +468,15 @@ SUITES = {
         PAYS_CANDIDATES,
         image_only({a: {"algo": a} for a in PAYS_PROBE_METHODS}),
     ),
+    # issue 40 part 2: the four methods under the four conditionings on the study's games
+    "pays_conditioning": Suite(
+        a2c_defaults,
+        100_000,
+        PAYS_GAMES + PAYS_KNOWN,
+        image_only(
+            {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
+        ),
+    ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(
@@ -503,6 +519,21 @@ SHARED = {
         m: ("paper_27", m) if TUNED[m] == "scale_layer" else ("paper_tuning", f"{m}-{TUNED[m]}")
         for m in PAPER_27_METHODS
     },
+    # the default's cells are the probe's runs on the probed games and paper_27's on DistShift1;
+    # a baseline at its TUNED conditioning is paper_27_tuned's run on DistShift1
+    "pays_conditioning": {
+        **{
+            f"{m}-scale_layer": [("pays_probe", m), ("paper_27", m)]
+            if m in PAYS_PROBE_METHODS
+            else [("paper_27", m)]
+            for m in PAYS_METHODS
+        },
+        **{
+            f"{m}-{TUNED[m]}": [("paper_27_tuned", m)]
+            for m in PAYS_METHODS
+            if TUNED[m] != "scale_layer"
+        },
+    },
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
@@ -530,18 +561,27 @@ def home(suite: str, method: str, frames: int, view: int, game: str) -> tuple[st
 
     A :data:`SHARED` cell lives in the other suite's tree when both are run at their own budget
     and view and the other suite runs ``game`` (the runs are then identical); otherwise it is
-    run in its own. Shares are followed to the end of a chain (``miniworld_vector``'s recurrent
+    run in its own. A cell shared with several suites lives in the first of them that runs
+    ``game``. Shares are followed to the end of a chain (``miniworld_vector``'s recurrent
     is ``miniworld``'s, which is ``miniworld_probe``'s).
     """
     seen = {(suite, method)}
     while True:
-        other = SHARED.get(suite, {}).get(method)
-        if not other or view != DEFAULT_VIEW:
+        shares = SHARED.get(suite, {}).get(method)
+        if not shares or view != DEFAULT_VIEW:
             return suite, method
-        mine, theirs = SUITES[suite], SUITES[other[0]]
-        if not (mine.defaults is theirs.defaults and mine.frames == theirs.frames == frames):
-            return suite, method
-        if game not in theirs.games:
+        mine = SUITES[suite]
+        # one (suite, method), or several tried in order: the first that runs this game
+        candidates = [shares] if isinstance(shares, tuple) else shares
+        other = next(
+            (
+                (s, m) for s, m in candidates
+                if SUITES[s].defaults is mine.defaults and SUITES[s].frames == mine.frames == frames
+                and game in SUITES[s].games
+            ),
+            None,
+        )  # fmt: skip
+        if other is None:
             return suite, method
         if other in seen:
             raise ValueError(f"SHARED has a cycle through {other}")

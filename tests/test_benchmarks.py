@@ -3,6 +3,7 @@
 The figures themselves come from running the scripts, never from tests.
 """
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -1078,3 +1079,44 @@ def test_the_trunks_study_judges_each_layout_against_its_own_methods_separate_ne
     found = trunks.rows(tmp_path, None, ["trunks_a2c"])
     assert [r["layout"] for r in found] == ["dcrl-all", "uaac-all"]
     assert trunks.verdict_of(found[0]) == "-"
+
+
+def test_the_conditioning_study_reads_each_existing_run_from_the_suite_that_has_it():
+    # the default's DCRL on a probed game is the probe's run, on DistShift1 paper_27's; UAAC at
+    # its tuned conditioning on DistShift1 is paper_27_tuned's; a cell no suite holds is its own
+    # and every shared cell's config is its home run's, field for field
+    suites = benchmark("suites")
+    base = {**suites.a2c_defaults(), "total_frames": 100_000, "agent_view_size": 3}
+    probed, known = suites.PAYS_CANDIDATES[0], "MiniGrid-DistShift1-v0"
+    for game, method, expected in (
+        (probed, "dcrl-scale_layer", ("pays_probe", "dcrl")),
+        (known, "dcrl-scale_layer", ("paper_27", "dcrl")),
+        (known, "recurrent-scale_layer", ("paper_27", "recurrent")),
+        (known, "uaac-raw_layer", ("paper_27_tuned", "uaac")),
+        (known, "recurrent-scale_none", ("paper_27_tuned", "recurrent")),
+        (probed, "uaac-raw_layer", ("pays_conditioning", "uaac-raw_layer")),
+        (known, "aac-raw_none", ("pays_conditioning", "aac-raw_none")),
+    ):
+        assert suites.home("pays_conditioning", method, 100_000, 3, game) == expected, method
+        [mine] = suites.runs_of("pays_conditioning", [game], [method], [1], 100_000, 3)
+        [theirs] = suites.runs_of(*expected[:1], [game], [expected[1]], [1], 100_000, 3)
+        assert mine.name == theirs.name
+        a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (mine, theirs))
+        assert a == b, method
+    # at another budget nothing is shared
+    assert suites.home("pays_conditioning", "dcrl-scale_layer", 300_000, 3, probed) == (
+        "pays_conditioning", "dcrl-scale_layer"
+    )  # fmt: skip
+
+
+def test_the_study_games_are_the_probes_choice_and_none_before_the_probe_is_done(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    records = ROOT / "benchmarks" / "records"
+    probe = suites.SUITES["pays_probe"]
+    benchmark("records").restore(
+        records, tmp_path, "pays_probe", probe.games, list(probe.methods), probe.frames, 3
+    )
+    rows = pays.probe_rows(tmp_path)
+    done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
+    assert suites.PAYS_GAMES == (pays.study_games(rows) if done else [])
+    assert suites.SUITES["pays_conditioning"].games == suites.PAYS_GAMES + pays.KNOWN
