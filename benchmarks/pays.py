@@ -5,7 +5,12 @@
 Part 1 reads ``pays_probe`` (DCRL and UAAC, seeds 0-1, 1e5 frames on the candidates of
 ``suites.PAYS_CANDIDATES``) and chooses the study's games by the page's pre-registered rule
 (:func:`discriminates`, :func:`study_games`); the table goes between the page's
-``<!-- pays:probe -->`` markers. Nothing here trains: the runs are ``suite.py``'s.
+``<!-- suite:pays_probe -->`` markers. Part 2 reads ``pays_conditioning`` (four methods under
+four conditionings on the study's games) and ``paper_tuning`` (the same on the three tuning
+games, reported apart): each method's mean under each conditioning, over them and at its worst,
+and DCRL minus each baseline under each, over them and worst against worst
+(:func:`conditioning_bootstrap`), between the ``<!-- suite:pays_conditioning -->`` markers.
+Nothing here trains: the runs are ``suite.py``'s.
 """
 
 from __future__ import annotations
@@ -13,9 +18,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+from aggregate import BOOTSTRAP_SEEDS, LEVEL, REPS, Estimate, stable_verdict
 from records import load_cells, restore
 from report import split_doc
-from suites import DEFAULT_VIEW, PAYS_CANDIDATES, PAYS_KNOWN, PAYS_PROBE_METHODS, SUITES
+from suites import (
+    CONDITIONINGS,
+    DEFAULT_VIEW,
+    PAYS_CANDIDATES,
+    PAYS_KNOWN,
+    PAYS_METHODS,
+    PAYS_PROBE_METHODS,
+    SUITES,
+)
 
 #: part 1's rule (docs/results/when_dcrl_pays.md): a game is learned when its best run scores
 #: at least LEARNED; it is saturated when every run ends at or above SATURATED x the best run
@@ -131,6 +146,220 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
+#: part 2: a game is split when a cell's first three seeds end on both sides of this score
+SPLIT = 0.5
+#: part 2's baselines, against which DCRL's differences are taken
+BASELINES = tuple(m for m in PAYS_METHODS if m != "dcrl")
+
+
+def split_games(cells, games, methods) -> list[str]:
+    """The games where some cell's runs among seeds 0-2 end both at or above and below
+    :data:`SPLIT` (they get seeds 3-4 in every cell, and success rates beside the means).
+
+    Examples:
+        >>> from types import SimpleNamespace as Run
+        >>> runs = lambda *v: [Run(seed=i, summary={"train_return": x}) for i, x in enumerate(v)]
+        >>> cells = {("a", "m"): runs(0.9, 0.1, 0.8), ("b", "m"): runs(0.9, 0.9, 0.8, 0.1)}
+        >>> split_games(cells, ["a", "b"], ["m"])  # b's low run is seed 3
+        ['a']
+    """
+    found = []
+    for game in games:
+        for method in methods:
+            first = [r.summary["train_return"] for r in cells[game, method] if r.seed < 3]
+            if any(v >= SPLIT for v in first) and any(v < SPLIT for v in first):
+                found.append(game)
+                break
+    return found
+
+
+def score_runs(cells, games, keys) -> list[np.ndarray]:
+    """Per game, ``(len(keys), seeds)``: the final training return of each cell's runs on the
+    seeds every cell of ``keys`` finished on that game (a game may have more seeds than
+    another: a split game has five)."""
+    out = []
+    for game in games:
+        seeds = sorted(set.intersection(*({r.seed for r in cells[game, k]} for k in keys)))
+        by_seed = {k: {r.seed: r.summary["train_return"] for r in cells[game, k]} for k in keys}
+        out.append(np.array([[by_seed[k][s] for s in seeds] for k in keys], dtype=float))
+    return out
+
+
+def _cell_means(per_game: list[np.ndarray], seed: int, reps: int = REPS) -> np.ndarray:
+    """``(reps, cells)``: each cell's mean over games of its mean over runs, on resamples that
+    draw the games with replacement and then, in each drawn game, its seeds with replacement,
+    the same seeds for every cell (the pairs share their envs' seeds: rliable's
+    ``task_bootstrap`` for several cells at once, with a game's own number of seeds)."""
+    rng = np.random.RandomState(seed)
+    games, cells = len(per_game), per_game[0].shape[0]
+    counts = np.array([g.shape[1] for g in per_game])
+    most = counts.max()
+    padded = np.zeros((games, cells, most))
+    for i, g in enumerate(per_game):
+        padded[i, :, : g.shape[1]] = g
+    drawn = rng.randint(games, size=(reps, games))
+    uniform = rng.random_sample((reps, games, most))
+    total = np.zeros((reps, cells))
+    for slot in range(games):
+        game = drawn[:, slot]  # [reps]
+        n = counts[game]  # [reps]
+        runs = np.minimum((uniform[:, slot, :] * n[:, None]).astype(int), n[:, None] - 1)
+        mask = np.arange(most)[None, :] < n[:, None]  # [reps, most]
+        values = padded[game[:, None], :, runs]  # [reps, most, cells]
+        total += (values * mask[:, :, None]).sum(axis=1) / n[:, None]
+    return total / games
+
+
+def conditioning_statistics(means: np.ndarray, methods, conditionings) -> dict[str, np.ndarray]:
+    """Part 2's differences from ``(..., methods x conditionings)`` cell means (the cells in
+    the order ``[(m, c) for m in methods for c in conditionings]``): for each baseline ``b``,
+    ``"{b} {c}"`` DCRL minus ``b`` under ``c``, ``"{b} mean"`` over the conditionings, and
+    ``"{b} worst"`` each at its own worst conditioning (re-chosen on whatever ``means`` holds:
+    a resample's means re-choose it on that resample).
+
+    Examples:
+        >>> m = np.array([0.8, 0.4, 0.9, 0.1])  # dcrl (a, b), uaac (a, b)
+        >>> stats = conditioning_statistics(m, ["dcrl", "uaac"], ["a", "b"])
+        >>> [round(float(stats[k]), 3) for k in ("uaac a", "uaac b", "uaac mean", "uaac worst")]
+        [-0.1, 0.3, 0.1, 0.3]
+    """
+    shaped = means.reshape(*means.shape[:-1], len(methods), len(conditionings))
+    index = {m: i for i, m in enumerate(methods)}
+    dcrl = shaped[..., index["dcrl"], :]
+    out = {}
+    for b in (m for m in methods if m != "dcrl"):
+        other = shaped[..., index[b], :]
+        for j, c in enumerate(conditionings):
+            out[f"{b} {c}"] = dcrl[..., j] - other[..., j]
+        out[f"{b} mean"] = dcrl.mean(axis=-1) - other.mean(axis=-1)
+        out[f"{b} worst"] = dcrl.min(axis=-1) - other.min(axis=-1)
+    return out
+
+
+def conditioning_bootstrap(per_game, methods, conditionings) -> dict[str, list[Estimate]]:
+    """Every statistic of :func:`conditioning_statistics` with its 95 % interval (games and
+    runs resampled, :func:`_cell_means`) at each of ``aggregate.BOOTSTRAP_SEEDS``."""
+    point = conditioning_statistics(
+        np.array([g.mean(axis=1) for g in per_game]).mean(axis=0), methods, conditionings
+    )
+    out = {k: [] for k in point}
+    q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
+    for seed in BOOTSTRAP_SEEDS:
+        drawn = conditioning_statistics(_cell_means(per_game, seed), methods, conditionings)
+        for k, v in drawn.items():
+            low, high = np.percentile(v, q)
+            out[k].append(Estimate(float(point[k]), float(low), float(high), "games and runs"))
+    return out
+
+
+def conditioning_tables(cells, games, verdicts: bool = True) -> str:
+    """Part 2's tables on ``games``: the means, then the differences (with verdicts unless
+    ``verdicts`` is off, for the tuning games, which take part in none)."""
+    conds = list(CONDITIONINGS)
+    keys = [f"{m}-{c}" for m in PAYS_METHODS for c in conds]
+    missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
+    if missing:
+        return f"Incomplete: {len(missing)} cells have no run yet (first: {missing[0]})."
+    per_game = score_runs(cells, games, keys)
+    seeds = sorted({g.shape[1] for g in per_game})
+    means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0).reshape(len(PAYS_METHODS), -1)
+    lines = [
+        f"{len(games)} games, {'-'.join(map(str, seeds))} seeds a game; the mean final training "
+        "return over games (each game's mean over its seeds):",
+        "",
+        "| method | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
+        "|---" * (len(conds) + 3) + "|",
+    ]
+    for i, m in enumerate(PAYS_METHODS):
+        worst = int(np.argmin(means[i]))
+        lines.append(
+            f"| {m} | " + " | ".join(f"{v:.3f}" for v in means[i])
+            + f" | {means[i].mean():.3f} | {means[i][worst]:.3f} (`{conds[worst]}`) |"
+        )  # fmt: skip
+    found = conditioning_bootstrap(per_game, PAYS_METHODS, conds)
+    lines += [
+        "",
+        "DCRL minus each baseline, 95 % interval with games and runs resampled (bootstrap seed "
+        f"{BOOTSTRAP_SEEDS[0]}), the lower ends over seeds {BOOTSTRAP_SEEDS[0]}-"
+        f"{BOOTSTRAP_SEEDS[-1]}" + (", and the verdict:" if verdicts else " (no verdict):"),
+        "",
+        "| baseline | " + " | ".join(f"`{c}`" for c in conds) + " | mean over conditionings "
+        "| worst against worst |",
+        "|---" * (len(conds) + 3) + "|",
+    ]
+    for b in BASELINES:
+        texts = []
+        for c in [*conds, "mean", "worst"]:
+            est = found[f"{b} {c}"]
+            lows = [e.low for e in est]
+            verdict = f" **{stable_verdict(est, 0.0)}**" if verdicts else ""
+            texts.append(f"{est[0].text()} ({min(lows):+.3f} to {max(lows):+.3f}){verdict}")
+        lines.append(f"| {b} | " + " | ".join(texts) + " |")
+    if verdicts:
+        insurance = (
+            stable_verdict(found["uaac worst"], 0.0) == "better"
+            and stable_verdict(found["uaac raw_none"], 0.0) == "better"
+        )
+        pays = [
+            f"against {b} under `{c}`" for b in BASELINES for c in conds
+            if stable_verdict(found[f"{b} {c}"], 0.0) == "better"
+        ]  # fmt: skip
+        lines += [
+            "",
+            f"The insurance hypothesis **{'holds' if insurance else 'does not hold'}** on these "
+            "games (worst against worst and `raw_none`, both against UAAC, must be better). "
+            "DCRL pays "
+            + ("; ".join(pays) if pays else "under no conditioning against any baseline")
+            + ".",
+        ]
+    return "\n".join(lines)
+
+
+def success_table(cells, games) -> str:
+    """The split games' success rates: per cell, the runs ending at or above :data:`SPLIT`."""
+    conds = list(CONDITIONINGS)
+    lines = [
+        "| game | method | " + " | ".join(f"`{c}`" for c in conds) + " |",
+        "|---" * (len(conds) + 2) + "|",
+    ]
+    for game in games:
+        for m in PAYS_METHODS:
+            texts = []
+            for c in conds:
+                runs = [r.summary["train_return"] for r in cells[game, f"{m}-{c}"]]
+                texts.append(f"{sum(v >= SPLIT for v in runs)}/{len(runs)}" if runs else "-")
+            lines.append(f"| {game} | {m} | " + " | ".join(texts) + " |")
+    return "\n".join(lines)
+
+
+def conditioning_report(out: Path) -> str:
+    """Part 2's generated block: the study's games, the split games, then the tuning games."""
+    study = SUITES["pays_conditioning"]
+    if not study.games[: -len(PAYS_KNOWN)]:
+        return "Not started: the study's games are chosen once the probe is done (part 1)."
+    methods = list(study.methods)
+    cells = load_cells(out, "pays_conditioning", study.games, methods, study.frames, DEFAULT_VIEW)
+    split = split_games(cells, study.games, methods)
+    tuning = SUITES["paper_tuning"]
+    tuning_cells = load_cells(
+        out, "paper_tuning", tuning.games, methods, tuning.frames, DEFAULT_VIEW
+    )
+    return "\n".join(
+        [
+            "**The study's games**",
+            "",
+            conditioning_tables(cells, study.games),
+            "",
+            f"Split games (seeds 3-4 in every cell): {', '.join(split) or 'none'}.",
+            *(["", success_table(cells, split)] if split else []),
+            "",
+            "**The three tuning games, apart** (`paper_tuning` as it stands; no verdict)",
+            "",
+            conditioning_tables(tuning_cells, tuning.games, verdicts=False),
+        ]
+    )
+
+
 def update_doc(doc: Path, marker: str, text: str) -> None:
     """Put ``text`` between the ``<!-- suite:MARKER -->`` markers of ``doc``."""
     head, tail = split_doc(doc, marker)
@@ -145,15 +374,18 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     if args.records:
-        suite = SUITES["pays_probe"]
-        restore(
-            Path(args.records), out, "pays_probe", PAYS_CANDIDATES, PAYS_PROBE_METHODS,
-            suite.frames, DEFAULT_VIEW,
-        )  # fmt: skip
+        for name in ("pays_probe", "pays_conditioning", "paper_tuning"):
+            suite = SUITES[name]
+            restore(
+                Path(args.records), out, name, suite.games, list(suite.methods), suite.frames,
+                DEFAULT_VIEW,
+            )  # fmt: skip
     table = probe_table(probe_rows(out))
-    print(table)
+    conditioning = conditioning_report(out)
+    print(table, conditioning, sep="\n\n")
     if args.doc:
         update_doc(Path(args.doc), "pays_probe", table)
+        update_doc(Path(args.doc), "pays_conditioning", conditioning)
 
 
 if __name__ == "__main__":

@@ -1120,3 +1120,33 @@ def test_the_study_games_are_the_probes_choice_and_none_before_the_probe_is_done
     done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
     assert suites.PAYS_GAMES == (pays.study_games(rows) if done else [])
     assert suites.SUITES["pays_conditioning"].games == suites.PAYS_GAMES + pays.KNOWN
+
+
+def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_resample():
+    pays = benchmark("pays")
+    # one game, two seeds: a resample draws each seed index from {0, 1}, the same for every
+    # cell. The baseline's conditioning a has runs (0, 1), b (0.5, 0.5): its worst is 0 on a
+    # quarter of the resamples (a drew seed 0 twice) and 0.5 on the rest; DCRL is 1 throughout.
+    # Worst against worst is then 1 or 0.5, so its interval is [0.5, 1]; were the worst fixed
+    # at the point estimate's choice (a, tied with b at 0.5), it would reach down to 0.
+    per_game = [np.array([[1.0, 1.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]])]
+    found = pays.conditioning_bootstrap(per_game, ["dcrl", "uaac"], ["a", "b"])
+    worst = found["uaac worst"]
+    assert worst[0].value == pytest.approx(0.5)
+    assert all((e.low, e.high) == (0.5, 1.0) for e in worst)
+    assert found["uaac a"][0].low == 0.0 and found["uaac a"][0].high == 1.0
+
+
+def test_part_2s_bootstrap_matches_rliables_task_bootstrap_and_never_reads_padding():
+    pays, aggregate = benchmark("pays"), benchmark("aggregate")
+    rng = np.random.RandomState(3)
+    x, y = rng.uniform(size=(3, 6)), rng.uniform(size=(3, 6))  # (seeds, games)
+    per_game = [np.stack([x[:, g], y[:, g]]) for g in range(6)]
+    mine = pays.conditioning_bootstrap(per_game, ["dcrl", "uaac"], ["c"])["uaac c"][0]
+    theirs = aggregate.paired_difference(x, y)[1]  # rliable, games and runs
+    assert mine.value == pytest.approx(theirs.value)
+    assert mine.low == pytest.approx(theirs.low, abs=0.015)
+    assert mine.high == pytest.approx(theirs.high, abs=0.015)
+    # games with 3 and with 5 seeds: every resampled mean of an all-ones cell is exactly 1
+    ragged = [np.ones((2, 3)), np.ones((2, 5)), np.ones((2, 3))]
+    assert np.array_equal(pays._cell_means(ragged, seed=0, reps=500), np.ones((500, 2)))
