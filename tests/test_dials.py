@@ -122,6 +122,27 @@ def test_the_dialed_env_passes_torchrls_spec_check_and_the_networks_read_it():
     assert out["oracle_value"].shape == (4, 1) and torch.isfinite(out["oracle_value"]).all()
 
 
+def test_at_a_neutral_level_the_oracle_critic_computes_what_it_computes_without_a_dial(clean):
+    # so a dial's level 0 is the default's run, and the study reads the default's cells there:
+    # same initialization, same values on the same real rollout, with and without the dial
+    _, rollout = clean
+
+    def values(env, batch):
+        torch.manual_seed(0)
+        critic = make_oracle_critic(env.observation_spec, observation_keys(env))
+        hidden = {"oracle_h": torch.zeros(4, 1, 64), "oracle_c": torch.zeros(4, 1, 64)}
+        with torch.no_grad():
+            td = batch[:, 5].select(*critic.in_keys, strict=False).clone().update(hidden)
+            return critic(td)["oracle_value"]
+
+    plain = make_env(ENV, num_envs=4, agent_view_size=3, seed=3, max_episode_steps=10)
+    expected = values(plain, rollout)
+    assert expected.std() > 0  # states that differ between the envs
+    for dial, level in (("noise", 0), ("distractors", 0), ("scale", 1), ("mask", 0)):
+        env, _, dialed = rollouts(StateDial(dial, level))
+        torch.testing.assert_close(values(env, dialed), expected, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [("noise=-0.1", "sigma >= 0"), ("distractors=2.5", "whole number"), ("scale=0", "> 0"),
