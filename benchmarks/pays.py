@@ -25,6 +25,7 @@ from report import split_doc
 from suites import (
     CONDITIONINGS,
     DEFAULT_VIEW,
+    DIAL_LEVELS,
     PAYS_CANDIDATES,
     PAYS_KNOWN,
     PAYS_METHODS,
@@ -360,6 +361,183 @@ def conditioning_report(out: Path) -> str:
     )
 
 
+#: part 3 studies at most this many games
+DIAL_GAMES = 3
+#: part 4's views; the first is the default's
+VIEWS = (3, 5, 7)
+
+
+def dial_games(rows: dict[str, dict[str, object]]) -> list[str]:
+    """Part 3's games: of the probed study games, the :data:`DIAL_GAMES` widest in spread
+    whose probe cells are not split (neither method's seeds on both sides of :data:`SPLIT`),
+    filled with split ones, widest first, if fewer are not split.
+
+    Examples:
+        >>> rows = {
+        ...     "a": {"complete": True, "discriminates": True, "spread": 0.9,
+        ...           "scores": {"uaac": [0.9, 0.1], "dcrl": [0.0, 0.1]}},
+        ...     "b": {"complete": True, "discriminates": True, "spread": 0.5,
+        ...           "scores": {"uaac": [0.6, 0.7], "dcrl": [0.1, 0.2]}},
+        ... }
+        >>> dial_games(rows)  # a is split (UAAC's seeds 0.9 and 0.1), b is not
+        ['b', 'a']
+    """
+
+    def split(game: str) -> bool:
+        return any(
+            min(v) < SPLIT <= max(v) for v in rows[game]["scores"].values() if v
+        )  # fmt: skip
+
+    chosen = study_games(rows)
+    return ([g for g in chosen if not split(g)] + [g for g in chosen if split(g)])[:DIAL_GAMES]
+
+
+def _interval(values: np.ndarray, point: float) -> Estimate:
+    low, high = np.percentile(values, [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2])
+    return Estimate(float(point), float(low), float(high), "games and runs")
+
+
+def slope(differences: np.ndarray) -> np.ndarray:
+    """The least-squares slope of ``differences`` (last axis: the levels) over the levels'
+    index 0, 1, ...; with every level on the same cells it is the slope over the cells.
+
+    Examples:
+        >>> round(float(slope(np.array([0.0, 0.1, 0.2, 0.3]))), 6)
+        0.1
+    """
+    index = np.arange(differences.shape[-1], dtype=float)
+    index -= index.mean()
+    return (differences * index).sum(axis=-1) / (index**2).sum()
+
+
+def along(per_game: list[np.ndarray], levels: int) -> dict[str, list[Estimate]]:
+    """Along a dial with ``levels`` levels, ``per_game`` holding DCRL's cells at each level and
+    then UAAC's: each cell's mean (``"dcrl 0"``, ...), DCRL minus UAAC at each level
+    (``"difference 0"``, ...), its :func:`slope` (``"slope"``) and the first level's
+    difference minus the last's (``"first minus last"``), with intervals (games and runs
+    resampled) at each of ``aggregate.BOOTSTRAP_SEEDS``."""
+
+    def statistics(means: np.ndarray) -> dict[str, np.ndarray]:
+        dcrl, uaac = means[..., :levels], means[..., levels:]
+        out = {
+            f"{m} {i}": v[..., i]
+            for m, v in (("dcrl", dcrl), ("uaac", uaac))
+            for i in range(levels)
+        }
+        out.update({f"difference {i}": dcrl[..., i] - uaac[..., i] for i in range(levels)})
+        out["slope"] = slope(dcrl - uaac)
+        out["first minus last"] = out["difference 0"] - out[f"difference {levels - 1}"]
+        return out
+
+    point = statistics(np.array([g.mean(axis=1) for g in per_game]).mean(axis=0))
+    found = {k: [] for k in point}
+    for seed in BOOTSTRAP_SEEDS:
+        for k, v in statistics(_cell_means(per_game, seed)).items():
+            found[k].append(_interval(v, point[k]))
+    return found
+
+
+def _verdict_text(estimates: list[Estimate]) -> str:
+    lows = [e.low for e in estimates]
+    return (
+        f"{estimates[0].text()} ({min(lows):+.3f} to {max(lows):+.3f}) "
+        f"**{stable_verdict(estimates, 0.0)}**"
+    )
+
+
+def _level_row(name: str, found: dict[str, list[Estimate]], i: int) -> str:
+    dcrl, uaac = found[f"dcrl {i}"][0].text(3, False), found[f"uaac {i}"][0].text(3, False)
+    return f"| {name} | {dcrl} | {uaac} | {_verdict_text(found[f'difference {i}'])} |"
+
+
+def _dial_cells(dial: str) -> list[str]:
+    levels = DIAL_LEVELS[dial]
+    return [m for m in ("dcrl", "uaac") for m in [m, *(f"{m}-{dial}={v}" for v in levels)]]
+
+
+def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
+    """Part 3's generated block: per dial, each method's mean by level, DCRL minus UAAC at each
+    level and its slope over the levels, with verdicts; one figure panel per dial. ``games``:
+    the suite's unless given."""
+    suite = SUITES["pays_dials"]
+    games = suite.games if games is None else games
+    if not games:
+        return "Not started: the dials' games are chosen once the probe is done (part 1)."
+    cells = load_cells(out, "pays_dials", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+    lines, panels = [], {}
+    for dial, levels in DIAL_LEVELS.items():
+        keys = _dial_cells(dial)
+        missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
+        if missing:
+            lines += [f"`{dial}`: incomplete, {len(missing)} cells have no run yet.", ""]
+            continue
+        found = along(score_runs(cells, games, keys), len(levels) + 1)
+        panels[dial] = found
+        names = ["neutral", *map(str, levels)]
+        lines += [
+            f"**`{dial}`** ({', '.join(games)}):",
+            "",
+            "| level | DCRL | UAAC | DCRL minus UAAC |",
+            "|---|---|---|---|",
+            *(_level_row(name, found, i) for i, name in enumerate(names)),
+            f"| slope per level | | | {_verdict_text(found['slope'])} |",
+            "",
+        ]
+    if figure is not None and panels:
+        _dial_figure(panels, figure)
+        lines.append(f"![each method along each dial]({figure.name})")
+    return "\n".join(lines)
+
+
+def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3), dpi=100, squeeze=False)
+    for ax, (dial, found) in zip(axes[0], panels.items(), strict=True):
+        names = ["neutral", *map(str, DIAL_LEVELS[dial])]
+        for method, color in (("dcrl", "tab:blue"), ("uaac", "tab:orange")):
+            est = [found[f"{method} {i}"][0] for i in range(len(names))]
+            x = np.arange(len(names))
+            ax.plot(x, [e.value for e in est], "o-", color=color, label=method.upper())
+            ax.fill_between(x, [e.low for e in est], [e.high for e in est], color=color, alpha=0.2)
+        ax.set_xticks(range(len(names)), names, fontsize=8)
+        ax.set_title(dial, fontsize=9)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("final training return (95 %, games and runs)")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def view_report(out: Path, games=None) -> str:
+    """Part 4's view block: DCRL minus UAAC at each of :data:`VIEWS` and the view-3 difference
+    minus the view-7 one, with verdicts (view 3: the default's runs). ``games``: the suite's
+    unless given."""
+    suite = SUITES["pays_view"]
+    games = suite.games if games is None else games
+    if not games:
+        return "Not started: the games are part 3's, chosen once the probe is done (part 1)."
+    cells = load_cells(out, "pays_view", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+    keys = [m if v == DEFAULT_VIEW else f"{m}-view{v}" for m in ("dcrl", "uaac") for v in VIEWS]
+    missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
+    if missing:
+        return f"Incomplete: {len(missing)} cells have no run yet (first: {missing[0]})."
+    found = along(score_runs(cells, games, keys), len(VIEWS))
+    return "\n".join(
+        [
+            "| view | DCRL | UAAC | DCRL minus UAAC |",
+            "|---|---|---|---|",
+            *(_level_row(f"{v}x{v}", found, i) for i, v in enumerate(VIEWS)),
+            f"| view 3 minus view 7 | | | {_verdict_text(found['first minus last'])} |",
+        ]
+    )
+
+
 def update_doc(doc: Path, marker: str, text: str) -> None:
     """Put ``text`` between the ``<!-- suite:MARKER -->`` markers of ``doc``."""
     head, tail = split_doc(doc, marker)
@@ -374,7 +552,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     if args.records:
-        for name in ("pays_probe", "pays_conditioning", "paper_tuning"):
+        for name in ("pays_probe", "pays_conditioning", "paper_tuning", "pays_dials", "pays_view"):
             suite = SUITES[name]
             restore(
                 Path(args.records), out, name, suite.games, list(suite.methods), suite.frames,
@@ -382,10 +560,14 @@ def main() -> None:
             )  # fmt: skip
     table = probe_table(probe_rows(out))
     conditioning = conditioning_report(out)
-    print(table, conditioning, sep="\n\n")
+    figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None
+    dials, views = dial_report(out, figure), view_report(out)
+    print(table, conditioning, dials, views, sep="\n\n")
     if args.doc:
         update_doc(Path(args.doc), "pays_probe", table)
         update_doc(Path(args.doc), "pays_conditioning", conditioning)
+        update_doc(Path(args.doc), "pays_dials", dials)
+        update_doc(Path(args.doc), "pays_view", views)
 
 
 if __name__ == "__main__":

@@ -292,6 +292,32 @@ PAYS_GAMES: list[str] = []
 PAYS_KNOWN = ["MiniGrid-DistShift1-v0"]
 #: part 2's methods, each under each of the four conditionings
 PAYS_METHODS = ("recurrent", "aac", "uaac", "dcrl")
+#: part 3: each dial's levels beyond the neutral one (``--state-dial <dial>=<level>``; the
+#: neutral level hands the networks the default's input, so it is the default's run)
+DIAL_LEVELS = {
+    "noise": (0.1, 0.3, 1.0),
+    "distractors": (8, 32, 128),
+    "scale": (3, 10, 30),
+    "mask": (0.25, 0.5, 0.75),
+}
+#: part 3's games, chosen from the probe by benchmarks/pays.py (``dial_games``; a test checks
+#: them against the records); empty until the probe is done
+PAYS_DIAL_GAMES: list[str] = []
+#: part 3's and part 4's methods
+PAYS_PAIR = ("uaac", "dcrl")
+
+
+def dial_methods() -> dict[str, dict]:
+    """Part 3's cells: DCRL and UAAC at the default, and at each dial's every other level."""
+    return {
+        **{m: {"algo": m} for m in PAYS_PAIR},
+        **{
+            f"{m}-{dial}={level}": {"algo": m, "state_dial": f"{dial}={level}"}
+            for m in PAYS_PAIR
+            for dial, levels in DIAL_LEVELS.items()
+            for level in levels
+        },
+    }
 
 
 #: issue 42: each shared layout of ``--trunks`` beside the separate networks of its method
@@ -477,6 +503,25 @@ SUITES = {
             {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
         ),
     ),
+    # issue 40 part 3: DCRL and UAAC along each dial of the state's quality
+    "pays_dials": Suite(a2c_defaults, 100_000, PAYS_DIAL_GAMES, image_only(dial_methods())),
+    # issue 40 part 4: the same games at the views 5 and 7 (a cell's own agent_view_size, so
+    # each view has its own directory); view 3 is the default's run
+    "pays_view": Suite(
+        a2c_defaults,
+        100_000,
+        PAYS_DIAL_GAMES,
+        image_only(
+            {
+                **{m: {"algo": m} for m in PAYS_PAIR},
+                **{
+                    f"{m}-view{v}": {"algo": m, "agent_view_size": v}
+                    for m in PAYS_PAIR
+                    for v in (5, 7)
+                },
+            }
+        ),
+    ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(
@@ -534,6 +579,9 @@ SHARED = {
             if TUNED[m] != "scale_layer"
         },
     },
+    # the default's cells of parts 3 and 4 (at view 3) are the probe's runs
+    "pays_dials": {m: ("pays_probe", m) for m in PAYS_PAIR},
+    "pays_view": {m: ("pays_probe", m) for m in PAYS_PAIR},
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},

@@ -1150,3 +1150,63 @@ def test_part_2s_bootstrap_matches_rliables_task_bootstrap_and_never_reads_paddi
     # games with 3 and with 5 seeds: every resampled mean of an all-ones cell is exactly 1
     ragged = [np.ones((2, 3)), np.ones((2, 5)), np.ones((2, 3))]
     assert np.array_equal(pays._cell_means(ragged, seed=0, reps=500), np.ones((500, 2)))
+
+
+def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    games = suites.PAYS_CANDIDATES[:2]  # probed games: the neutral level is the probe's run
+    # DCRL holds 0.8 along the noise dial; UAAC falls 0.8, 0.6, 0.4, 0.2 (seeds +-0.01)
+    for game in games:
+        for seed in (0, 1, 2):
+            jitter = 0.01 * (seed - 1)
+            for m, value in (("dcrl", 0.8), ("uaac", 0.8)):
+                _write_summary(tmp_path / "pays_probe" / game / m, seed, value + jitter, 0)
+            for i, level in enumerate(suites.DIAL_LEVELS["noise"], start=1):
+                for m, value in (("dcrl", 0.8), ("uaac", 0.8 - 0.2 * i)):
+                    cell = tmp_path / "pays_dials" / game / f"{m}-noise={level}"
+                    _write_summary(cell, seed, value + jitter, 0)
+    text = pays.dial_report(tmp_path, tmp_path / "dials.png", games=games)
+    assert "`distractors`: incomplete, 12 cells have no run yet." in text
+    rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert rows[1].startswith("| neutral | 0.800 [0.79") and "| +0.000 [+0.000, +0.000]" in rows[1]
+    assert rows[1].endswith("**level** |") and rows[4].endswith("**better** |")
+    assert rows[4].startswith("| 1.0 | 0.800 [0.79") and "| 0.200 [0.19" in rows[4]
+    assert "| +0.600 [+0.600, +0.600]" in rows[4]  # paired by seed: the jitter cancels
+    assert rows[5].startswith("| slope per level | | | +0.200 [+0.200, +0.200]")
+    assert (tmp_path / "dials.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_part_4_reads_each_view_from_its_own_cell_and_the_default_at_view_3(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    games = suites.PAYS_CANDIDATES[:2]
+    # the margin shrinks as the view widens: +0.3 at 3x3, +0.1 at 5x5, 0 at 7x7
+    margins = {3: 0.3, 5: 0.1, 7: 0.0}
+    for game in games:
+        for seed in (0, 1, 2):
+            for view, margin in margins.items():
+                for m, value in (("dcrl", 0.5 + margin), ("uaac", 0.5)):
+                    cell = (
+                        tmp_path / "pays_probe" / game / m if view == 3
+                        else tmp_path / "pays_view" / game / f"{m}-view{view}"
+                    )  # fmt: skip
+                    _write_summary(cell, seed, value + 0.01 * seed, 0)
+    rows = pays.view_report(tmp_path, games=games).splitlines()
+    assert rows[2].startswith("| 3x3 | 0.810 ") and "| +0.300 [+0.300, +0.300]" in rows[2]
+    assert rows[4].startswith("| 7x7 |") and "**level** |" in rows[4]
+    assert rows[5].startswith("| view 3 minus view 7 | | | +0.300") and "**better**" in rows[5]
+    [run] = suites.runs_of("pays_view", [games[0]], ["dcrl-view5"], [0], 100_000, 3)
+    assert run.name == f"pays_view/{games[0]}/dcrl-view5/seed0"
+    assert ("agent_view_size", 5) in run.overrides
+
+
+def test_the_dial_games_are_the_probes_choice_and_none_before_the_probe_is_done(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    probe = suites.SUITES["pays_probe"]
+    benchmark("records").restore(
+        ROOT / "benchmarks" / "records", tmp_path, "pays_probe", probe.games,
+        list(probe.methods), probe.frames, 3,
+    )  # fmt: skip
+    rows = pays.probe_rows(tmp_path)
+    done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
+    assert suites.PAYS_DIAL_GAMES == (pays.dial_games(rows) if done else [])
+    assert suites.SUITES["pays_dials"].games == suites.SUITES["pays_view"].games
