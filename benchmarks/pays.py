@@ -174,23 +174,57 @@ def split_games(cells, games, methods) -> list[str]:
     return found
 
 
-def score_runs(cells, games, keys) -> list[np.ndarray]:
-    """Per game, ``(len(keys), seeds)``: the final training return of each cell's runs on the
-    seeds every cell of ``keys`` finished on that game (a game may have more seeds than
-    another: a split game has five)."""
+#: the seeds every cell of a game needs before its tables are drawn: 0-2, and 0-4 on a split
+#: game (the page's common protocol)
+SEEDS, SPLIT_SEEDS = (0, 1, 2), (0, 1, 2, 3, 4)
+
+
+def required_seeds(games, split=()) -> dict[str, tuple[int, ...]]:
+    """Each game's seeds: :data:`SPLIT_SEEDS` for a game in ``split``, else :data:`SEEDS`."""
+    return {g: SPLIT_SEEDS if g in split else SEEDS for g in games}
+
+
+def incomplete(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[str]:
+    """``"<game>/<cell>: seeds ..."`` for each cell that lacks some of its game's seeds.
+
+    Examples:
+        >>> from types import SimpleNamespace as Run
+        >>> cells = {("g", "a"): [Run(seed=0), Run(seed=1), Run(seed=2)], ("g", "b"): [Run(seed=0)]}
+        >>> incomplete(cells, {"g": (0, 1, 2)}, ["a", "b"])
+        ['g/b: seeds 1, 2']
+    """
     out = []
-    for game in games:
-        seeds = sorted(set.intersection(*({r.seed for r in cells[game, k]} for k in keys)))
-        by_seed = {k: {r.seed: r.summary["train_return"] for r in cells[game, k]} for k in keys}
-        out.append(np.array([[by_seed[k][s] for s in seeds] for k in keys], dtype=float))
+    for game, wanted in seeds.items():
+        for key in keys:
+            have = {r.seed for r in cells[game, key]}
+            if lacking := [s for s in wanted if s not in have]:
+                out.append(f"{game}/{key}: seeds {', '.join(map(str, lacking))}")
     return out
 
 
-def _cell_means(per_game: list[np.ndarray], seed: int, reps: int = REPS) -> np.ndarray:
+def score_runs(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[np.ndarray]:
+    """Per game of ``seeds``, ``(len(keys), len(seeds[game]))``: the final training return of
+    each cell's run of each of the game's seeds (:func:`incomplete` must be empty)."""
+    out = []
+    for game, wanted in seeds.items():
+        by_seed = {k: {r.seed: r.summary["train_return"] for r in cells[game, k]} for k in keys}
+        out.append(np.array([[by_seed[k][s] for s in wanted] for k in keys], dtype=float))
+    return out
+
+
+def _incomplete_text(lacking: list[str]) -> str:
+    return f"Incomplete: {len(lacking)} cells lack seeds (first: {lacking[0]})."
+
+
+def _cell_means(
+    per_game: list[np.ndarray], seed: int, reps: int = REPS, games_resampled: bool = True
+) -> np.ndarray:
     """``(reps, cells)``: each cell's mean over games of its mean over runs, on resamples that
     draw the games with replacement and then, in each drawn game, its seeds with replacement,
     the same seeds for every cell (the pairs share their envs' seeds: rliable's
-    ``task_bootstrap`` for several cells at once, with a game's own number of seeds)."""
+    ``task_bootstrap`` for several cells at once, with a game's own number of seeds). Each game
+    weighs the same, whatever its number of seeds. Without ``games_resampled``, every resample
+    keeps the games as they are and resamples the runs within them only."""
     rng = np.random.RandomState(seed)
     games, cells = len(per_game), per_game[0].shape[0]
     counts = np.array([g.shape[1] for g in per_game])
@@ -199,6 +233,8 @@ def _cell_means(per_game: list[np.ndarray], seed: int, reps: int = REPS) -> np.n
     for i, g in enumerate(per_game):
         padded[i, :, : g.shape[1]] = g
     drawn = rng.randint(games, size=(reps, games))
+    if not games_resampled:
+        drawn = np.tile(np.arange(games), (reps, 1))
     uniform = rng.random_sample((reps, games, most))
     total = np.zeros((reps, cells))
     for slot in range(games):
@@ -237,36 +273,61 @@ def conditioning_statistics(means: np.ndarray, methods, conditionings) -> dict[s
     return out
 
 
-def conditioning_bootstrap(per_game, methods, conditionings) -> dict[str, list[Estimate]]:
-    """Every statistic of :func:`conditioning_statistics` with its 95 % interval (games and
-    runs resampled, :func:`_cell_means`) at each of ``aggregate.BOOTSTRAP_SEEDS``."""
-    point = conditioning_statistics(
-        np.array([g.mean(axis=1) for g in per_game]).mean(axis=0), methods, conditionings
-    )
+def _bootstrapped(per_game, statistics) -> dict[str, list[Estimate]]:
+    """Each statistic of ``statistics(cell means)`` with its 95 % interval: games and runs
+    resampled at each of ``aggregate.BOOTSTRAP_SEEDS``, then (last in each list) runs within
+    games at the first seed, the interval printed beside the verdict's."""
+    point = statistics(np.array([g.mean(axis=1) for g in per_game]).mean(axis=0))
     out = {k: [] for k in point}
     q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
-    for seed in BOOTSTRAP_SEEDS:
-        drawn = conditioning_statistics(_cell_means(per_game, seed), methods, conditionings)
-        for k, v in drawn.items():
+    draws = [(seed, True, "games and runs") for seed in BOOTSTRAP_SEEDS]
+    for seed, games, unit in [*draws, (BOOTSTRAP_SEEDS[0], False, "runs within games")]:
+        for k, v in statistics(_cell_means(per_game, seed, games_resampled=games)).items():
             low, high = np.percentile(v, q)
-            out[k].append(Estimate(float(point[k]), float(low), float(high), "games and runs"))
+            out[k].append(Estimate(float(point[k]), float(low), float(high), unit))
     return out
 
 
-def conditioning_tables(cells, games, verdicts: bool = True) -> str:
+def conditioning_bootstrap(per_game, methods, conditionings) -> dict[str, list[Estimate]]:
+    """Every statistic of :func:`conditioning_statistics` with its 95 % intervals
+    (:func:`_bootstrapped`: games and runs at each bootstrap seed, then runs within games)."""
+    return _bootstrapped(
+        per_game, lambda means: conditioning_statistics(means, methods, conditionings)
+    )
+
+
+def _across(estimates: list[Estimate]) -> list[Estimate]:
+    """The games-and-runs estimates of a :func:`_bootstrapped` list (one per bootstrap seed)."""
+    return estimates[:-1]
+
+
+def _estimate_text(estimates: list[Estimate], verdict: bool = True) -> str:
+    """A :func:`_bootstrapped` list as a cell: the games-and-runs interval at the first seed,
+    its lower ends over every seed, the verdict, and the runs-within-games interval."""
+    across, within = _across(estimates), estimates[-1]
+    lows = [e.low for e in across]
+    called = f" **{stable_verdict(across, 0.0)}**" if verdict else ""
+    return (
+        f"{across[0].text()} ({min(lows):+.3f} to {max(lows):+.3f}){called}; "
+        f"within [{within.low:+.3f}, {within.high:+.3f}]"
+    )
+
+
+def conditioning_tables(cells, games, verdicts: bool = True, split=()) -> str:
     """Part 2's tables on ``games``: the means, then the differences (with verdicts unless
-    ``verdicts`` is off, for the tuning games, which take part in none)."""
+    ``verdicts`` is off, for the tuning games, which take part in none). Drawn only once every
+    cell has its game's seeds (:func:`required_seeds`: 0-4 on the ``split`` games)."""
     conds = list(CONDITIONINGS)
     keys = [f"{m}-{c}" for m in PAYS_METHODS for c in conds]
-    missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
-    if missing:
-        return f"Incomplete: {len(missing)} cells have no run yet (first: {missing[0]})."
-    per_game = score_runs(cells, games, keys)
-    seeds = sorted({g.shape[1] for g in per_game})
+    seeds = required_seeds(games, split)
+    if lacking := incomplete(cells, seeds, keys):
+        return _incomplete_text(lacking)
+    per_game = score_runs(cells, seeds, keys)
+    counts = sorted({len(v) for v in seeds.values()})
     means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0).reshape(len(PAYS_METHODS), -1)
     lines = [
-        f"{len(games)} games, {'-'.join(map(str, seeds))} seeds a game; the mean final training "
-        "return over games (each game's mean over its seeds):",
+        f"{len(games)} games, {' or '.join(map(str, counts))} seeds a game; the mean final "
+        "training return over games (each game's mean over its seeds; each game weighs the same):",
         "",
         "| method | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
         "|---" * (len(conds) + 3) + "|",
@@ -280,31 +341,26 @@ def conditioning_tables(cells, games, verdicts: bool = True) -> str:
     found = conditioning_bootstrap(per_game, PAYS_METHODS, conds)
     lines += [
         "",
-        "DCRL minus each baseline, 95 % interval with games and runs resampled (bootstrap seed "
-        f"{BOOTSTRAP_SEEDS[0]}), the lower ends over seeds {BOOTSTRAP_SEEDS[0]}-"
-        f"{BOOTSTRAP_SEEDS[-1]}" + (", and the verdict:" if verdicts else " (no verdict):"),
+        "DCRL minus each baseline: the 95 % interval with games and runs resampled (bootstrap "
+        f"seed {BOOTSTRAP_SEEDS[0]}), its lower ends over seeds {BOOTSTRAP_SEEDS[0]}-"
+        f"{BOOTSTRAP_SEEDS[-1]}"
+        + (", the verdict" if verdicts else " (no verdict)")
+        + ", and the interval with runs resampled within games:",
         "",
         "| baseline | " + " | ".join(f"`{c}`" for c in conds) + " | mean over conditionings "
         "| worst against worst |",
         "|---" * (len(conds) + 3) + "|",
     ]
     for b in BASELINES:
-        texts = []
-        for c in [*conds, "mean", "worst"]:
-            est = found[f"{b} {c}"]
-            lows = [e.low for e in est]
-            verdict = f" **{stable_verdict(est, 0.0)}**" if verdicts else ""
-            texts.append(f"{est[0].text()} ({min(lows):+.3f} to {max(lows):+.3f}){verdict}")
+        texts = [_estimate_text(found[f"{b} {c}"], verdicts) for c in [*conds, "mean", "worst"]]
         lines.append(f"| {b} | " + " | ".join(texts) + " |")
     if verdicts:
-        insurance = (
-            stable_verdict(found["uaac worst"], 0.0) == "better"
-            and stable_verdict(found["uaac raw_none"], 0.0) == "better"
-        )
-        pays = [
-            f"against {b} under `{c}`" for b in BASELINES for c in conds
-            if stable_verdict(found[f"{b} {c}"], 0.0) == "better"
-        ]  # fmt: skip
+
+        def better(key: str) -> bool:
+            return stable_verdict(_across(found[key]), 0.0) == "better"
+
+        insurance = better("uaac worst") and better("uaac raw_none")
+        pays = [f"against {b} under `{c}`" for b in BASELINES for c in conds if better(f"{b} {c}")]
         lines += [
             "",
             f"The insurance hypothesis **{'holds' if insurance else 'does not hold'}** on these "
@@ -317,7 +373,8 @@ def conditioning_tables(cells, games, verdicts: bool = True) -> str:
 
 
 def success_table(cells, games) -> str:
-    """The split games' success rates: per cell, the runs ending at or above :data:`SPLIT`."""
+    """The split games' success rates: per cell, the runs of seeds 0-4 ending at or above
+    :data:`SPLIT` (the seeds the means read)."""
     conds = list(CONDITIONINGS)
     lines = [
         "| game | method | " + " | ".join(f"`{c}`" for c in conds) + " |",
@@ -327,7 +384,11 @@ def success_table(cells, games) -> str:
         for m in PAYS_METHODS:
             texts = []
             for c in conds:
-                runs = [r.summary["train_return"] for r in cells[game, f"{m}-{c}"]]
+                runs = [
+                    r.summary["train_return"]
+                    for r in cells[game, f"{m}-{c}"]
+                    if r.seed in SPLIT_SEEDS
+                ]
                 texts.append(f"{sum(v >= SPLIT for v in runs)}/{len(runs)}" if runs else "-")
             lines.append(f"| {game} | {m} | " + " | ".join(texts) + " |")
     return "\n".join(lines)
@@ -349,7 +410,7 @@ def conditioning_report(out: Path) -> str:
         [
             "**The study's games**",
             "",
-            conditioning_tables(cells, study.games),
+            conditioning_tables(cells, study.games, split=split),
             "",
             f"Split games (seeds 3-4 in every cell): {', '.join(split) or 'none'}.",
             *(["", success_table(cells, split)] if split else []),
@@ -392,14 +453,10 @@ def dial_games(rows: dict[str, dict[str, object]]) -> list[str]:
     return ([g for g in chosen if not split(g)] + [g for g in chosen if split(g)])[:DIAL_GAMES]
 
 
-def _interval(values: np.ndarray, point: float) -> Estimate:
-    low, high = np.percentile(values, [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2])
-    return Estimate(float(point), float(low), float(high), "games and runs")
-
-
 def slope(differences: np.ndarray) -> np.ndarray:
     """The least-squares slope of ``differences`` (last axis: the levels) over the levels'
-    index 0, 1, ...; with every level on the same cells it is the slope over the cells.
+    index 0, 1, ...: on each level's mean over games (each game weighs the same), which is the
+    slope over the (game, seed, level) cells when every game has the same seeds.
 
     Examples:
         >>> round(float(slope(np.array([0.0, 0.1, 0.2, 0.3]))), 6)
@@ -414,8 +471,8 @@ def along(per_game: list[np.ndarray], levels: int) -> dict[str, list[Estimate]]:
     """Along a dial with ``levels`` levels, ``per_game`` holding DCRL's cells at each level and
     then UAAC's: each cell's mean (``"dcrl 0"``, ...), DCRL minus UAAC at each level
     (``"difference 0"``, ...), its :func:`slope` (``"slope"``) and the first level's
-    difference minus the last's (``"first minus last"``), with intervals (games and runs
-    resampled) at each of ``aggregate.BOOTSTRAP_SEEDS``."""
+    difference minus the last's (``"first minus last"``), with intervals
+    (:func:`_bootstrapped`: games and runs at each bootstrap seed, then runs within games)."""
 
     def statistics(means: np.ndarray) -> dict[str, np.ndarray]:
         dcrl, uaac = means[..., :levels], means[..., levels:]
@@ -429,25 +486,12 @@ def along(per_game: list[np.ndarray], levels: int) -> dict[str, list[Estimate]]:
         out["first minus last"] = out["difference 0"] - out[f"difference {levels - 1}"]
         return out
 
-    point = statistics(np.array([g.mean(axis=1) for g in per_game]).mean(axis=0))
-    found = {k: [] for k in point}
-    for seed in BOOTSTRAP_SEEDS:
-        for k, v in statistics(_cell_means(per_game, seed)).items():
-            found[k].append(_interval(v, point[k]))
-    return found
-
-
-def _verdict_text(estimates: list[Estimate]) -> str:
-    lows = [e.low for e in estimates]
-    return (
-        f"{estimates[0].text()} ({min(lows):+.3f} to {max(lows):+.3f}) "
-        f"**{stable_verdict(estimates, 0.0)}**"
-    )
+    return _bootstrapped(per_game, statistics)
 
 
 def _level_row(name: str, found: dict[str, list[Estimate]], i: int) -> str:
     dcrl, uaac = found[f"dcrl {i}"][0].text(3, False), found[f"uaac {i}"][0].text(3, False)
-    return f"| {name} | {dcrl} | {uaac} | {_verdict_text(found[f'difference {i}'])} |"
+    return f"| {name} | {dcrl} | {uaac} | {_estimate_text(found[f'difference {i}'])} |"
 
 
 def _dial_cells(dial: str) -> list[str]:
@@ -466,12 +510,11 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
     cells = load_cells(out, "pays_dials", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
     lines, panels = [], {}
     for dial, levels in DIAL_LEVELS.items():
-        keys = _dial_cells(dial)
-        missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
-        if missing:
-            lines += [f"`{dial}`: incomplete, {len(missing)} cells have no run yet.", ""]
+        keys, seeds = _dial_cells(dial), required_seeds(games)
+        if lacking := incomplete(cells, seeds, keys):
+            lines += [f"`{dial}`: {_incomplete_text(lacking)}", ""]
             continue
-        found = along(score_runs(cells, games, keys), len(levels) + 1)
+        found = along(score_runs(cells, seeds, keys), len(levels) + 1)
         panels[dial] = found
         names = ["neutral", *map(str, levels)]
         lines += [
@@ -480,7 +523,7 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
             "| level | DCRL | UAAC | DCRL minus UAAC |",
             "|---|---|---|---|",
             *(_level_row(name, found, i) for i, name in enumerate(names)),
-            f"| slope per level | | | {_verdict_text(found['slope'])} |",
+            f"| slope per level | | | {_estimate_text(found['slope'])} |",
             "",
         ]
     if figure is not None and panels:
@@ -524,16 +567,16 @@ def view_report(out: Path, games=None) -> str:
         return "Not started: the games are part 3's, chosen once the probe is done (part 1)."
     cells = load_cells(out, "pays_view", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
     keys = [m if v == DEFAULT_VIEW else f"{m}-view{v}" for m in ("dcrl", "uaac") for v in VIEWS]
-    missing = [f"{g}/{k}" for g in games for k in keys if not cells[g, k]]
-    if missing:
-        return f"Incomplete: {len(missing)} cells have no run yet (first: {missing[0]})."
-    found = along(score_runs(cells, games, keys), len(VIEWS))
+    seeds = required_seeds(games)
+    if lacking := incomplete(cells, seeds, keys):
+        return _incomplete_text(lacking)
+    found = along(score_runs(cells, seeds, keys), len(VIEWS))
     return "\n".join(
         [
             "| view | DCRL | UAAC | DCRL minus UAAC |",
             "|---|---|---|---|",
             *(_level_row(f"{v}x{v}", found, i) for i, v in enumerate(VIEWS)),
-            f"| view 3 minus view 7 | | | {_verdict_text(found['first minus last'])} |",
+            f"| view 3 minus view 7 | | | {_estimate_text(found['first minus last'])} |",
         ]
     )
 

@@ -450,6 +450,8 @@ SUITES = {
     "trunks_a2c": Suite(a2c_defaults, 100_000, A2C_GAMES, image_only(TRUNK_METHODS)),
     "trunks_popgym": Suite(popgym_defaults, 1_000_000, POPGYM_GAMES, TRUNK_METHODS),
     "trunks_control": Suite(control_defaults, CONTROL_FRAMES, ["Hopper-P-v5"], TRUNK_METHODS),
+    # ... and on the study games of docs/results/when_dcrl_pays.md (empty until the probe is done)
+    "trunks_pays": Suite(a2c_defaults, 100_000, PAYS_GAMES, image_only(TRUNK_METHODS)),
     # issue 31: the one-change runs of the recurrent baseline's image-only DoorKey-5x5, where it
     # learned with no seed of paper_a2c's 5: each part of the input fix undone on its own
     "recurrent_doorkey": Suite(
@@ -585,6 +587,7 @@ SHARED = {
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
+    "trunks_pays": {m: ("pays_probe", m) for m in ("dcrl", "uaac")},
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
@@ -619,8 +622,16 @@ def home(suite: str, method: str, frames: int, view: int, game: str) -> tuple[st
         if not shares or view != DEFAULT_VIEW:
             return suite, method
         mine = SUITES[suite]
-        # one (suite, method), or several tried in order: the first that runs this game
+        # one (suite, method), or a list of them tried in order: the first that runs this game
         candidates = [shares] if isinstance(shares, tuple) else shares
+        if not isinstance(candidates, list) or not all(
+            isinstance(c, tuple) and len(c) == 2 and all(isinstance(x, str) for x in c)
+            for c in candidates
+        ):
+            raise ValueError(
+                f"SHARED[{suite!r}][{method!r}] must be a (suite, method) pair or a list of "
+                f"them, got {shares!r}"
+            )
         other = next(
             (
                 (s, m) for s, m in candidates

@@ -29,6 +29,7 @@ STUDY = {
     "trunks_a2c": "MiniGrid, paper's A2C protocol, 8 games",
     "trunks_popgym": "POPGym, PPO 1e6 frames, 6 envs",
     "trunks_control": "Hopper-P, PPO 1e6 frames",
+    "trunks_pays": "MiniGrid and BabyAI, the study games of when_dcrl_pays.md, A2C 1e5 frames",
 }
 #: a verdict needs this many seeds of both cells (as verdict.py's MIN_P_SEEDS)
 MIN_SEEDS = 3
@@ -45,7 +46,8 @@ def separate_of(layout: str) -> str:
 
 
 def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
-    """One row per (suite, layout) with both cells' common seeds; a layout not run is left out."""
+    """One row per (suite, layout): over both cells' common seeds, or, for a layout with runs
+    on some games only, how many (``"ran"``); a layout with no run is left out."""
     found = []
     for suite in suites:
         _, frames, games, methods = SUITES[suite]
@@ -55,7 +57,13 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
         for layout in TRUNK_LAYOUTS:
             separate = separate_of(layout)
             seeds = common_seeds(cells, games, [layout, separate])
+            ran = sum(bool(cells[g, layout]) for g in games)
             if not seeds:
+                if ran:  # runs on some games only: listed, not judged
+                    found.append(
+                        {"suite": suite, "layout": layout, "separate": separate, "seeds": 0,
+                         "games": len(games), "ran": ran}
+                    )  # fmt: skip
                 continue
             x, y = (
                 score_matrix(cells, games, m, seeds, lambda r: r.summary["train_return"])
@@ -102,6 +110,11 @@ def table(found: list[dict]) -> str:
         name = f"{STUDY.get(row['suite'], row['suite'])} (`{row['suite']}`)"
         pair = f"`{row['layout']}` | `{row['separate']}`"
         head = f"| {name} | {pair} | {row['seeds']} x {row['games']}"
+        if "ran" in row:
+            lines.append(
+                f"{head} | incomplete: runs on {row['ran']} of {row['games']} games | - | - | - |"
+            )
+            continue
         if "p" not in row:
             lines.append(f"{head} | - | - | - | - |")
             continue

@@ -1079,6 +1079,11 @@ def test_the_trunks_study_judges_each_layout_against_its_own_methods_separate_ne
     found = trunks.rows(tmp_path, None, ["trunks_a2c"])
     assert [r["layout"] for r in found] == ["dcrl-all", "uaac-all"]
     assert trunks.verdict_of(found[0]) == "-"
+    # a layout with runs on some games only is listed as incomplete, not dropped nor judged
+    for path in tmp_path.glob(f"trunks_a2c/{games[0]}/uaac-all"):
+        shutil.rmtree(path)
+    found = trunks.rows(tmp_path, None, ["trunks_a2c"])
+    assert "| 0 x 8 | incomplete: runs on 7 of 8 games |" in trunks.table(found)
 
 
 def test_the_conditioning_study_reads_each_existing_run_from_the_suite_that_has_it():
@@ -1120,6 +1125,7 @@ def test_the_study_games_are_the_probes_choice_and_none_before_the_probe_is_done
     done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
     assert suites.PAYS_GAMES == (pays.study_games(rows) if done else [])
     assert suites.SUITES["pays_conditioning"].games == suites.PAYS_GAMES + pays.KNOWN
+    assert suites.SUITES["trunks_pays"].games == suites.PAYS_GAMES
 
 
 def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_resample():
@@ -1135,6 +1141,34 @@ def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_re
     assert worst[0].value == pytest.approx(0.5)
     assert all((e.low, e.high) == (0.5, 1.0) for e in worst)
     assert found["uaac a"][0].low == 0.0 and found["uaac a"][0].high == 1.0
+
+
+def test_part_2_draws_nothing_until_every_cell_has_its_games_seeds(tmp_path):
+    # seeds 0-2 everywhere is complete for a plain game; a split game needs 0-4 in every cell
+    pays, suites = benchmark("pays"), benchmark("suites")
+    from types import SimpleNamespace as Run
+
+    keys = [f"{m}-{c}" for m in suites.PAYS_METHODS for c in suites.CONDITIONINGS]
+    cells = {
+        ("g", k): [Run(seed=s, summary={"train_return": 0.5}) for s in (0, 1, 2)] for k in keys
+    }
+    assert "1 games, 3 seeds a game" in pays.conditioning_tables(cells, ["g"])
+    text = pays.conditioning_tables(cells, ["g"], split=["g"])
+    assert text == "Incomplete: 16 cells lack seeds (first: g/recurrent-scale_layer: seeds 3, 4)."
+    cells["g", keys[5]] = cells["g", keys[5]][:2]  # one cell without seed 2
+    text = pays.conditioning_tables(cells, ["g"])
+    assert text == f"Incomplete: 1 cells lack seeds (first: g/{keys[5]}: seeds 2)."
+
+
+def test_the_within_games_interval_keeps_the_games_and_resamples_their_runs():
+    pays = benchmark("pays")
+    # two games: DCRL +1 on one, 0 on the other, no spread within either. Games resampled,
+    # the mean difference is 0, 0.5 or 1; within games it is 0.5 on every resample
+    per_game = [np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]]), np.zeros((2, 3))]
+    found = pays.conditioning_bootstrap(per_game, ["dcrl", "uaac"], ["c"])["uaac c"]
+    assert [e.unit for e in found] == ["games and runs"] * 5 + ["runs within games"]
+    assert (found[0].low, found[0].high) == (0.0, 1.0)
+    assert (found[-1].low, found[-1].high) == (0.5, 0.5)
 
 
 def test_part_2s_bootstrap_matches_rliables_task_bootstrap_and_never_reads_padding():
@@ -1166,10 +1200,10 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
                     cell = tmp_path / "pays_dials" / game / f"{m}-noise={level}"
                     _write_summary(cell, seed, value + jitter, 0)
     text = pays.dial_report(tmp_path, tmp_path / "dials.png", games=games)
-    assert "`distractors`: incomplete, 12 cells have no run yet." in text
+    assert "`distractors`: Incomplete: 12 cells lack seeds (first: " in text
     rows = [line for line in text.splitlines() if line.startswith("| ")]
     assert rows[1].startswith("| neutral | 0.800 [0.79") and "| +0.000 [+0.000, +0.000]" in rows[1]
-    assert rows[1].endswith("**level** |") and rows[4].endswith("**better** |")
+    assert "**level**; within [+0.000, +0.000] |" in rows[1] and "**better**; within" in rows[4]
     assert rows[4].startswith("| 1.0 | 0.800 [0.79") and "| 0.200 [0.19" in rows[4]
     assert "| +0.600 [+0.600, +0.600]" in rows[4]  # paired by seed: the jitter cancels
     assert rows[5].startswith("| slope per level | | | +0.200 [+0.200, +0.200]")
@@ -1192,7 +1226,7 @@ def test_part_4_reads_each_view_from_its_own_cell_and_the_default_at_view_3(tmp_
                     _write_summary(cell, seed, value + 0.01 * seed, 0)
     rows = pays.view_report(tmp_path, games=games).splitlines()
     assert rows[2].startswith("| 3x3 | 0.810 ") and "| +0.300 [+0.300, +0.300]" in rows[2]
-    assert rows[4].startswith("| 7x7 |") and "**level** |" in rows[4]
+    assert rows[4].startswith("| 7x7 |") and "**level**; within" in rows[4]
     assert rows[5].startswith("| view 3 minus view 7 | | | +0.300") and "**better**" in rows[5]
     [run] = suites.runs_of("pays_view", [games[0]], ["dcrl-view5"], [0], 100_000, 3)
     assert run.name == f"pays_view/{games[0]}/dcrl-view5/seed0"

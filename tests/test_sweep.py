@@ -266,3 +266,24 @@ def test_training_with_the_ray_collector(ray_cluster, tmp_path):
     summary = train(config.validate())
     assert summary["frames"] == 256 and summary["updates"] == 8
     assert (tmp_path / "summary.json").is_file()
+
+
+def test_a_summary_appears_whole_or_not_at_all(tmp_path, monkeypatch):
+    # a sweep copies a run's record once its summary.json exists, while other runs finish: a
+    # crash between writing and renaming leaves no summary.json to copy half of
+    from torchrl_dcrl.training import summary as summaries
+
+    write_summary = summaries.write_summary
+    path = write_summary(tmp_path, {"train_return": 0.5})
+    assert json.loads(path.read_text()) == {"train_return": 0.5}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+
+    def crash(*_):
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(summaries.os, "replace", crash)
+    other = tmp_path / "other"
+    other.mkdir()
+    with pytest.raises(OSError, match="disk gone"):
+        write_summary(other, {"train_return": 0.7})
+    assert not (other / "summary.json").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +36,16 @@ def json_ready(value: Any) -> Any:
 
 
 def write_summary(log_dir: str | Path, summary: dict[str, Any]) -> Path:
-    """Write ``summary`` to ``<log_dir>/summary.json`` (unknown numbers as ``null``)."""
+    """Write ``summary`` to ``<log_dir>/summary.json`` (unknown numbers as ``null``).
+
+    Written to a temporary file and renamed into place, so a reader (a sweep copying finished
+    runs while others finish) sees the whole summary or none: a summary's presence marks a
+    run finished.
+    """
     path = Path(log_dir) / SUMMARY
-    path.write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    partial = path.with_name(f".{SUMMARY}.partial")
+    partial.write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    os.replace(partial, path)
     return path
 
 

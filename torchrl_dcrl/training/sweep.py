@@ -234,7 +234,8 @@ def run_sweep(
     """
     if num_cpus is not None and num_cpus < cpus_per_run:
         raise ConfigError(
-            f"num_cpus={num_cpus} has no room for one run of cpus_per_run={cpus_per_run}"
+            f"num_cpus={num_cpus} has no room for one run of cpus_per_run={cpus_per_run} "
+            "(benchmarks/suite.py: --cpus below --threads)"
         )
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
