@@ -27,6 +27,8 @@ SUITES = {
     "BabyAI-": ("torchrl_dcrl.envs.minigrid", "make_minigrid_env"),
     "MiniWorld-": ("torchrl_dcrl.envs.miniworld", "make_miniworld_env"),
     "popgym-": ("torchrl_dcrl.envs.popgym", "make_popgym_env"),
+    # the Tiger POMDP, its listening accuracy in the id (Tiger-0.6-v0)
+    "Tiger-": ("torchrl_dcrl.envs.tiger", "make_tiger_env"),
     # continuous control with half the observation hidden (-P positions, -V velocities)
     **{
         f"{task}-": ("torchrl_dcrl.envs.control", "make_control_env")
