@@ -305,6 +305,9 @@ DIAL_LEVELS = {
 PAYS_DIAL_GAMES: list[str] = []
 #: part 3's and part 4's methods
 PAYS_PAIR = ("uaac", "dcrl")
+#: part 4's Tiger dial: the listening accuracy, from an ear that says nothing to a perfect one
+TIGER_ACCURACIES = (0.5, 0.6, 0.7, 0.85, 1.0)
+TIGER_GAMES = [f"Tiger-{a}-v0" for a in TIGER_ACCURACIES]
 
 
 def dial_methods() -> dict[str, dict]:
@@ -524,6 +527,8 @@ SUITES = {
             }
         ),
     ),
+    # issue 40 part 4: DCRL and UAAC on Tiger along its listening accuracy
+    "pays_tiger": Suite(a2c_defaults, 10_000, TIGER_GAMES, {m: {"algo": m} for m in PAYS_PAIR}),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(

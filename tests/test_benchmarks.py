@@ -656,7 +656,7 @@ def test_the_control_verdict_reads_the_probability_of_improvement_not_a_mean_ove
 
 
 @pytest.mark.parametrize(
-    "name", ["aggregate", "pays", "probe_networks", "trunks", "tuning", "verdict"]
+    "name", ["aggregate", "pays", "probe_networks", "tiger", "trunks", "tuning", "verdict"]
 )
 def test_the_benchmark_modules_examples_run(name):
     import doctest
@@ -1244,3 +1244,43 @@ def test_the_dial_games_are_the_probes_choice_and_none_before_the_probe_is_done(
     done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
     assert suites.PAYS_DIAL_GAMES == (pays.dial_games(rows) if done else [])
     assert suites.SUITES["pays_dials"].games == suites.SUITES["pays_view"].games
+
+
+def test_the_tiger_report_reads_the_slope_of_dcrls_margin_over_the_exact_spread(tmp_path):
+    tiger, suites = benchmark("tiger"), benchmark("suites")
+    records = tmp_path / "records"
+    spreads = [0.9, 0.5, 0.3, 0.1, 0.0]  # falling with the accuracy
+    for game, spread in zip(suites.TIGER_GAMES, spreads, strict=True):
+        for method, value in (("dcrl", 0.2 + 0.5 * spread), ("uaac", 0.2)):
+            for seed in range(5):
+                cell = tmp_path / "pays_tiger" / game / method
+                _write_summary(cell, seed, value + 0.01 * seed, value)
+                figures = {"spread": spread, "snr_dual_minus_oracle": [0.01, 0.0, 0.02]}
+                target = records / "pays_tiger" / game / method / f"seed{seed}" / "exact.json"
+                target.parent.mkdir(parents=True)
+                target.write_text(json.dumps(figures))
+    text = tiger.report(tmp_path, records)
+    rows = [line for line in text.splitlines() if line.startswith("| 0.5 |")]
+    assert rows == [
+        "| 0.5 | 0.9000 | 0.670 | 0.220 | +0.450 [+0.450, +0.450] **better** | +0.0100 |"
+    ]
+    assert "| 1.0 | 0.0000 | 0.220 | 0.220 | +0.000 [+0.000, +0.000] **level** |" in text
+    assert "over the exact spread: +0.500 [+0.500, +0.500]" in text and "**better**." in text
+    (records / "pays_tiger" / suites.TIGER_GAMES[2] / "uaac" / "seed4" / "exact.json").unlink()
+    assert tiger.report(tmp_path, records).startswith(
+        "Runs done, not measured yet (`--measure`): Tiger-0.7-v0/uaac."
+    )
+
+
+def test_a_tiger_run_is_measured_from_its_checkpoint(tmp_path):
+    tiger = benchmark("tiger")
+    run = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "recipes/a2c_dcrl.py", "--env", "Tiger-0.7-v0", "--algo", "dcrl",
+         "--total-frames", "1024", "--threads", "1", "--no-progress", "--log-dir", str(run)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    figures = tiger.measure_run(run)
+    assert 0.0 <= figures["spread"] <= 1.0 and 1.0 <= figures["steps"] <= 8.0
+    assert set(figures["snr"]) == {"oracle", "dual", "standard"}

@@ -1,0 +1,173 @@
+"""Issue 40 part 4, the Tiger dial: does DCRL's margin over UAAC grow with Var_{s|h} V(h, s)?
+
+    python benchmarks/suite.py --suite pays_tiger --seeds 0,1,2,3,4 --out runs/suites \
+        --records benchmarks/records
+    python benchmarks/tiger.py --measure --out runs/suites --records benchmarks/records
+    python benchmarks/tiger.py --records benchmarks/records --doc docs/results/when_dcrl_pays.md
+
+``--measure`` reads each finished run's checkpoint (so it runs where ``runs/`` is, after the
+suite): the exact ``Var_{s|h}[V(h, s)]`` of its final policy (``diagnostics.tiger_spread``)
+and, for a DCRL run, the actor-gradient noise of the three advantages its critics form on the
+same frames (``diagnostics.advantage_gradient_noise``: the oracle one is UAAC's estimator, the
+dual one DCRL's). Each run's figures go to ``<records>/pays_tiger/<game>/<method>/seed<k>/
+exact.json``. The report reads the records only: per accuracy, the exact spread, each method's
+final training return, DCRL minus UAAC (runs resampled within the accuracy), the dual
+estimator's SNR minus the oracle's, and the least-squares slope of DCRL minus UAAC over the
+exact spread, between the page's ``<!-- suite:pays_tiger -->`` markers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from aggregate import BOOTSTRAP_SEEDS, LEVEL, Estimate, stable_verdict
+from pays import _cell_means, incomplete, score_runs, update_doc
+from records import load_cells, restore
+from suites import DEFAULT_VIEW, SUITES, TIGER_ACCURACIES
+
+SUITE = "pays_tiger"
+#: the seeds every cell needs before the report is drawn (the page: 5 seeds)
+TIGER_SEEDS = (0, 1, 2, 3, 4)
+EXACT = "exact.json"
+
+
+def measure_run(run_dir: Path) -> dict:
+    """The exact spread of a finished run's final policy, and for a two-critic run the
+    gradient noise of each advantage (needs the run's checkpoint)."""
+    import torch
+
+    from torchrl_dcrl.deploy import ActorStep
+    from torchrl_dcrl.diagnostics import advantage_gradient_noise
+    from torchrl_dcrl.diagnostics.tiger_spread import actor_table, exact_spread
+    from torchrl_dcrl.envs.tiger import tiger_accuracy
+    from torchrl_dcrl.training import TrainConfig, build_agent, load_checkpoint
+
+    state = load_checkpoint(str(run_dir))
+    config = TrainConfig(**state["config"])
+    agent = build_agent(config)
+    agent.loss.load_state_dict(state["loss"])
+    table = actor_table(ActorStep(agent.actor), max_steps=8)
+    spread = exact_spread(table, tiger_accuracy(config.env), 8, config.gamma)
+    out = {"spread": spread.spread, "value": spread.value, "steps": spread.steps}
+    if agent.oracle_critic is not None and agent.standard_critic is not None:
+        torch.manual_seed(0)
+        noise = advantage_gradient_noise(run_dir, batches=8, seed=0)
+        out["snr"] = {kind: g.snr for kind, g in noise.gradients.items()}
+        out["snr_dual_minus_oracle"] = list(noise.dual_gain)
+    return out
+
+
+def measure(out: Path, records: Path) -> int:
+    """:func:`measure_run` on every finished run of the suite that has no figures yet; the count."""
+    done = 0
+    suite = SUITES[SUITE]
+    for game in suite.games:
+        for method in suite.methods:
+            for summary in sorted((out / SUITE / game / method).glob("seed*/summary.json")):
+                target = records / SUITE / game / method / summary.parent.name / EXACT
+                if target.is_file() or not (summary.parent / "checkpoint.pt").is_file():
+                    continue
+                figures = measure_run(summary.parent)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_text(json.dumps(figures, indent=2) + "\n")
+                done += 1
+                print(f"{game} {method} {summary.parent.name}: spread {figures['spread']:.4f}")
+    return done
+
+
+def _figures(records: Path, game: str, method: str) -> dict[int, dict]:
+    cell = records / SUITE / game / method
+    return {
+        int(p.parent.name.removeprefix("seed")): json.loads(p.read_text())
+        for p in cell.glob(f"seed*/{EXACT}")
+    }
+
+
+def slope_over(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares slope of ``y`` (last axis: the levels) over ``x``.
+
+    Examples:
+        >>> float(slope_over(np.array([0.0, 0.5, 1.0]), np.array([1.0, 2.0, 3.0])))
+        2.0
+    """
+    x = x - x.mean()
+    return ((y - y.mean(axis=-1, keepdims=True)) * x).sum(axis=-1) / (x**2).sum()
+
+
+def report(out: Path, records: Path) -> str:
+    """The generated block (a sentence while runs or figures are missing)."""
+    suite = SUITES[SUITE]
+    cells = load_cells(out, SUITE, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+    seeds = {g: TIGER_SEEDS for g in suite.games}
+    keys = ["dcrl", "uaac"]
+    if lacking := incomplete(cells, seeds, keys):
+        return f"Not run yet: {len(lacking)} cells lack seeds (first: {lacking[0]})."
+    figures = {(g, m): _figures(records, g, m) for g in suite.games for m in keys}
+    if lacking := [f"{g}/{m}" for (g, m), f in figures.items() if set(f) < set(TIGER_SEEDS)]:
+        return f"Runs done, not measured yet (`--measure`): {', '.join(lacking)}."
+    per_game = score_runs(cells, seeds, keys)  # per accuracy: [dcrl, uaac] x seeds
+    spread = np.array(
+        [
+            np.mean([figures[g, m][s]["spread"] for m in keys for s in TIGER_SEEDS])
+            for g in suite.games
+        ]
+    )
+    point = np.array([g.mean(axis=1) for g in per_game])  # [levels, 2]
+    q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
+    diffs, slopes = [], []
+    for seed in BOOTSTRAP_SEEDS:
+        # runs resampled within each accuracy, the accuracies kept: one game per level
+        draws = np.stack(
+            [_cell_means([g], seed, games_resampled=False) for g in per_game], axis=1
+        )  # [reps, levels, 2]
+        d = draws[..., 0] - draws[..., 1]
+        diffs.append(np.percentile(d, q, axis=0))  # [2, levels]
+        low, high = np.percentile(slope_over(spread, d), q)
+        slopes.append(
+            Estimate(float(slope_over(spread, point[:, 0] - point[:, 1])), low, high, "runs")
+        )
+    lines = [
+        "| accuracy | exact Var_{s\\|h} V(h, s), mean of the runs | DCRL | UAAC | DCRL minus UAAC "
+        "(runs resampled) | SNR dual minus oracle, DCRL's runs |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, (game, accuracy) in enumerate(zip(suite.games, TIGER_ACCURACIES, strict=True)):
+        d = [Estimate(point[i, 0] - point[i, 1], iv[0, i], iv[1, i], "runs") for iv in diffs]
+        snr = np.mean([figures[game, "dcrl"][s]["snr_dual_minus_oracle"][0] for s in TIGER_SEEDS])
+        lines.append(
+            f"| {accuracy} | {spread[i]:.4f} | {point[i, 0]:.3f} | {point[i, 1]:.3f} | "
+            f"{d[0].text()} **{stable_verdict(d, 0.0)}** | {snr:+.4f} |"
+        )
+    lows = [e.low for e in slopes]
+    lines += [
+        "",
+        f"Slope of DCRL minus UAAC over the exact spread: {slopes[0].text()} (lower ends "
+        f"{min(lows):+.3f} to {max(lows):+.3f} over bootstrap seeds "
+        f"{BOOTSTRAP_SEEDS[0]}-{BOOTSTRAP_SEEDS[-1]}): **{stable_verdict(slopes, 0.0)}**.",
+    ]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="runs/suites")
+    parser.add_argument("--records", default="benchmarks/records", metavar="DIR")
+    parser.add_argument("--doc", default="", metavar="MD")
+    parser.add_argument("--measure", action="store_true", help="measure the runs in --out first")
+    args = parser.parse_args()
+    out, records = Path(args.out), Path(args.records)
+    if args.measure:
+        print(f"measured {measure(out, records)} runs")
+    suite = SUITES[SUITE]
+    restore(records, out, SUITE, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+    text = report(out, records)
+    print(text)
+    if args.doc:
+        update_doc(Path(args.doc), SUITE, text)
+
+
+if __name__ == "__main__":
+    main()
