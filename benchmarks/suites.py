@@ -528,7 +528,14 @@ SUITES = {
         ),
     ),
     # issue 40 part 4: DCRL and UAAC on Tiger along its listening accuracy
-    "pays_tiger": Suite(a2c_defaults, 10_000, TIGER_GAMES, {m: {"algo": m} for m in PAYS_PAIR}),
+    # (dcrl_noclip: the one-change cell of the diagnosis, DCRL without the clip on A_std > 0;
+    # the pre-registered rule reads dcrl and uaac only)
+    "pays_tiger": Suite(
+        a2c_defaults,
+        10_000,
+        TIGER_GAMES,
+        {m: {"algo": m} for m in (*PAYS_PAIR, "dcrl_noclip")},
+    ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(
