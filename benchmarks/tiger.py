@@ -26,6 +26,7 @@ import numpy as np
 from aggregate import BOOTSTRAP_SEEDS, LEVEL, Estimate, stable_verdict
 from pays import _cell_means, incomplete, score_runs, update_doc
 from records import load_cells, restore
+from report import split_doc
 from suites import DEFAULT_VIEW, SUITES, TIGER_ACCURACIES
 
 SUITE = "pays_tiger"
@@ -151,6 +152,67 @@ def report(out: Path, records: Path) -> str:
     return "\n".join(lines)
 
 
+#: the diagnosis' methods: the pair, and the one-change cell (DCRL without the clip)
+DIAGNOSIS = ("dcrl", "dcrl_noclip", "uaac")
+
+
+def diagnosis(out: Path, records: Path) -> str:
+    """The diagnosis block: per accuracy and method, the mean final training return and, from
+    the exact figures of each run's final policy, its expected episode length and spread; then
+    inside the runs over their second half (``benchmarks/inside.py``'s table: entropy, each
+    critic's explained variance of the Monte-Carlo returns, saturation)."""
+    from inside import table as inside_table
+
+    suite = SUITES[SUITE]
+    cells = load_cells(out, SUITE, suite.games, list(DIAGNOSIS), suite.frames, DEFAULT_VIEW)
+    lines = [
+        "| accuracy | method | runs | final training return | steps an episode, exact "
+        "| exact Var_{s\\|h} V(h, s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for game, accuracy in zip(suite.games, TIGER_ACCURACIES, strict=True):
+        for method in DIAGNOSIS:
+            runs = [r.summary["train_return"] for r in cells[game, method]]
+            figures = list(_figures(records, game, method).values())
+            if not runs or not figures:
+                continue
+            steps = np.mean([f["steps"] for f in figures])
+            spread = np.mean([f["spread"] for f in figures])
+            lines.append(
+                f"| {accuracy} | {method} | {len(runs)} | {np.mean(runs):.3f} | {steps:.2f} "
+                f"| {spread:.3f} |"
+            )
+    # the one change: DCRL without the clip minus DCRL, runs resampled within each accuracy
+    pair = ["dcrl_noclip", "dcrl"]
+    seeds = {g: TIGER_SEEDS for g in suite.games}
+    if not incomplete(cells, seeds, pair):
+        lines += [
+            "",
+            "| accuracy | `dcrl_noclip` minus `dcrl`, final training return (runs resampled) |",
+            "|---|---|",
+        ]
+        q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
+        for runs, accuracy in zip(score_runs(cells, seeds, pair), TIGER_ACCURACIES, strict=True):
+            point = float(runs[0].mean() - runs[1].mean())
+            found = []
+            for seed in BOOTSTRAP_SEEDS:
+                draws = _cell_means([runs], seed, games_resampled=False)
+                low, high = np.percentile(draws[:, 0] - draws[:, 1], q)
+                found.append(Estimate(point, float(low), float(high), "runs"))
+            lines.append(f"| {accuracy} | {found[0].text()} **{stable_verdict(found, 0.0)}** |")
+    half = suite.frames // 2
+    inside = inside_table(out / SUITE, suite.games, list(DIAGNOSIS), half, suite.frames)
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"Inside the runs, frames {half:,}-{suite.frames:,} (`inside.py`):",
+            "",
+            inside,
+        ]
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/suites")
@@ -163,10 +225,13 @@ def main() -> None:
         print(f"measured {measure(out, records)} runs")
     suite = SUITES[SUITE]
     restore(records, out, SUITE, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
-    text = report(out, records)
-    print(text)
+    if args.doc:
+        split_doc(Path(args.doc), f"{SUITE}_diagnosis")  # a bad --doc fails now
+    text, inside = report(out, records), diagnosis(out, records)
+    print(text, inside, sep="\n\n")
     if args.doc:
         update_doc(Path(args.doc), SUITE, text)
+        update_doc(Path(args.doc), f"{SUITE}_diagnosis", inside)
 
 
 if __name__ == "__main__":
