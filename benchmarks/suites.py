@@ -536,6 +536,14 @@ SUITES = {
         TIGER_GAMES,
         {m: {"algo": m} for m in (*PAYS_PAIR, "dcrl_noclip")},
     ),
+    # ... and the same cells at 3e4 frames: does DCRL's collapse at the low accuracies last?
+    # (a check made after the study's verdict, not part of its rule)
+    "pays_tiger_3e4": Suite(
+        a2c_defaults,
+        30_000,
+        TIGER_GAMES,
+        {m: {"algo": m} for m in (*PAYS_PAIR, "dcrl_noclip")},
+    ),
     # the re-validation after the state-pathway fix (conditioned inputs, per-network clipping):
     # the five methods on the two games whose state-reading runs failed before it, seeds 0-4
     "recheck": Suite(

@@ -61,14 +61,14 @@ def measure_run(run_dir: Path) -> dict:
     return out
 
 
-def measure(out: Path, records: Path) -> int:
+def measure(out: Path, records: Path, name: str = SUITE) -> int:
     """:func:`measure_run` on every finished run of the suite that has no figures yet; the count."""
     done = 0
-    suite = SUITES[SUITE]
+    suite = SUITES[name]
     for game in suite.games:
         for method in suite.methods:
-            for summary in sorted((out / SUITE / game / method).glob("seed*/summary.json")):
-                target = records / SUITE / game / method / summary.parent.name / EXACT
+            for summary in sorted((out / name / game / method).glob("seed*/summary.json")):
+                target = records / name / game / method / summary.parent.name / EXACT
                 if target.is_file() or not (summary.parent / "checkpoint.pt").is_file():
                     continue
                 figures = measure_run(summary.parent)
@@ -79,8 +79,8 @@ def measure(out: Path, records: Path) -> int:
     return done
 
 
-def _figures(records: Path, game: str, method: str) -> dict[int, dict]:
-    cell = records / SUITE / game / method
+def _figures(records: Path, game: str, method: str, name: str = SUITE) -> dict[int, dict]:
+    cell = records / name / game / method
     return {
         int(p.parent.name.removeprefix("seed")): json.loads(p.read_text())
         for p in cell.glob(f"seed*/{EXACT}")
@@ -98,15 +98,15 @@ def slope_over(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return ((y - y.mean(axis=-1, keepdims=True)) * x).sum(axis=-1) / (x**2).sum()
 
 
-def report(out: Path, records: Path) -> str:
+def report(out: Path, records: Path, name: str = SUITE) -> str:
     """The generated block (a sentence while runs or figures are missing)."""
-    suite = SUITES[SUITE]
-    cells = load_cells(out, SUITE, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+    suite = SUITES[name]
+    cells = load_cells(out, name, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
     seeds = {g: TIGER_SEEDS for g in suite.games}
     keys = ["dcrl", "uaac"]
     if lacking := incomplete(cells, seeds, keys):
         return f"Not run yet: {len(lacking)} cells lack seeds (first: {lacking[0]})."
-    figures = {(g, m): _figures(records, g, m) for g in suite.games for m in keys}
+    figures = {(g, m): _figures(records, g, m, name) for g in suite.games for m in keys}
     if lacking := [f"{g}/{m}" for (g, m), f in figures.items() if set(f) < set(TIGER_SEEDS)]:
         return f"Runs done, not measured yet (`--measure`): {', '.join(lacking)}."
     per_game = score_runs(cells, seeds, keys)  # per accuracy: [dcrl, uaac] x seeds
@@ -156,15 +156,15 @@ def report(out: Path, records: Path) -> str:
 DIAGNOSIS = ("dcrl", "dcrl_noclip", "uaac")
 
 
-def diagnosis(out: Path, records: Path) -> str:
+def diagnosis(out: Path, records: Path, name: str = SUITE) -> str:
     """The diagnosis block: per accuracy and method, the mean final training return and, from
     the exact figures of each run's final policy, its expected episode length and spread; then
     inside the runs over their second half (``benchmarks/inside.py``'s table: entropy, each
     critic's explained variance of the Monte-Carlo returns, saturation)."""
     from inside import table as inside_table
 
-    suite = SUITES[SUITE]
-    cells = load_cells(out, SUITE, suite.games, list(DIAGNOSIS), suite.frames, DEFAULT_VIEW)
+    suite = SUITES[name]
+    cells = load_cells(out, name, suite.games, list(DIAGNOSIS), suite.frames, DEFAULT_VIEW)
     lines = [
         "| accuracy | method | runs | final training return | steps an episode, exact "
         "| exact Var_{s\\|h} V(h, s) |",
@@ -173,7 +173,7 @@ def diagnosis(out: Path, records: Path) -> str:
     for game, accuracy in zip(suite.games, TIGER_ACCURACIES, strict=True):
         for method in DIAGNOSIS:
             runs = [r.summary["train_return"] for r in cells[game, method]]
-            figures = list(_figures(records, game, method).values())
+            figures = list(_figures(records, game, method, name).values())
             if not runs or not figures:
                 continue
             steps = np.mean([f["steps"] for f in figures])
@@ -201,7 +201,7 @@ def diagnosis(out: Path, records: Path) -> str:
                 found.append(Estimate(point, float(low), float(high), "runs"))
             lines.append(f"| {accuracy} | {found[0].text()} **{stable_verdict(found, 0.0)}** |")
     half = suite.frames // 2
-    inside = inside_table(out / SUITE, suite.games, list(DIAGNOSIS), half, suite.frames)
+    inside = inside_table(out / name, suite.games, list(DIAGNOSIS), half, suite.frames)
     return "\n".join(
         [
             *lines,
@@ -219,19 +219,23 @@ def main() -> None:
     parser.add_argument("--records", default="benchmarks/records", metavar="DIR")
     parser.add_argument("--doc", default="", metavar="MD")
     parser.add_argument("--measure", action="store_true", help="measure the runs in --out first")
+    parser.add_argument(
+        "--suite", default=SUITE, choices=[SUITE, f"{SUITE}_3e4"],
+        help="the pre-registered study, or its check at 3e4 frames (not part of the rule)",
+    )  # fmt: skip
     args = parser.parse_args()
-    out, records = Path(args.out), Path(args.records)
+    out, records, name = Path(args.out), Path(args.records), args.suite
     if args.measure:
-        print(f"measured {measure(out, records)} runs")
-    suite = SUITES[SUITE]
-    restore(records, out, SUITE, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
+        print(f"measured {measure(out, records, name)} runs")
+    suite = SUITES[name]
+    restore(records, out, name, suite.games, list(suite.methods), suite.frames, DEFAULT_VIEW)
     if args.doc:
-        split_doc(Path(args.doc), f"{SUITE}_diagnosis")  # a bad --doc fails now
-    text, inside = report(out, records), diagnosis(out, records)
+        split_doc(Path(args.doc), f"{name}_diagnosis")  # a bad --doc fails now
+    text, inside = report(out, records, name), diagnosis(out, records, name)
     print(text, inside, sep="\n\n")
     if args.doc:
-        update_doc(Path(args.doc), SUITE, text)
-        update_doc(Path(args.doc), f"{SUITE}_diagnosis", inside)
+        update_doc(Path(args.doc), name, text)
+        update_doc(Path(args.doc), f"{name}_diagnosis", inside)
 
 
 if __name__ == "__main__":
