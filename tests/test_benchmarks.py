@@ -1255,7 +1255,11 @@ def test_the_tiger_report_reads_the_slope_of_dcrls_margin_over_the_exact_spread(
             for seed in range(5):
                 cell = tmp_path / "pays_tiger" / game / method
                 _write_summary(cell, seed, value + 0.01 * seed, value)
-                figures = {"spread": spread, "snr_dual_minus_oracle": [0.01, 0.0, 0.02]}
+                figures = {
+                    "spread": spread,
+                    "steps": 1.0,
+                    "snr_dual_minus_oracle": [0.01, 0.0, 0.02],
+                }
                 target = records / "pays_tiger" / game / method / f"seed{seed}" / "exact.json"
                 target.parent.mkdir(parents=True)
                 target.write_text(json.dumps(figures))
@@ -1266,6 +1270,17 @@ def test_the_tiger_report_reads_the_slope_of_dcrls_margin_over_the_exact_spread(
     ]
     assert "| 1.0 | 0.0000 | 0.220 | 0.220 | +0.000 [+0.000, +0.000] **level** |" in text
     assert "over the exact spread: +0.500 [+0.500, +0.500]" in text and "**better**." in text
+    # the diagnosis: the one-change cell (DCRL without the clip) 0.1 above DCRL at every accuracy
+    for game in suites.TIGER_GAMES:
+        for seed in range(5):
+            value = 0.3 + 0.01 * seed
+            _write_summary(tmp_path / "pays_tiger" / game / "dcrl_noclip", seed, value, value)
+    dcrl = {g: 0.2 + 0.5 * x for g, x in zip(suites.TIGER_GAMES, spreads, strict=True)}
+    text = tiger.diagnosis(tmp_path, records)
+    for game, accuracy in zip(suites.TIGER_GAMES, suites.TIGER_ACCURACIES, strict=True):
+        d = 0.3 - dcrl[game]
+        assert f"| {accuracy} | {d:+.3f} [{d:+.3f}, {d:+.3f}] **" in text
+    assert "| 0.5 | dcrl | 5 | 0.670 | " in text  # the runs' mean, from their summaries
     (records / "pays_tiger" / suites.TIGER_GAMES[2] / "uaac" / "seed4" / "exact.json").unlink()
     assert tiger.report(tmp_path, records).startswith(
         "Runs done, not measured yet (`--measure`): Tiger-0.7-v0/uaac."
