@@ -15,13 +15,12 @@ Nothing here trains: the runs are ``suite.py``'s.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 from aggregate import BOOTSTRAP_SEEDS, LEVEL, REPS, Estimate, stable_verdict
 from records import load_cells, restore
-from report import split_doc
+from report import reader_parser, write_block
 from suites import (
     CONDITIONINGS,
     DEFAULT_VIEW,
@@ -581,18 +580,8 @@ def view_report(out: Path, games=None) -> str:
     )
 
 
-def update_doc(doc: Path, marker: str, text: str) -> None:
-    """Put ``text`` between the ``<!-- suite:MARKER -->`` markers of ``doc``."""
-    head, tail = split_doc(doc, marker)
-    doc.write_text(f"{head}\n{text.strip()}\n{tail}")
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="runs/suites")
-    parser.add_argument("--records", default="", metavar="DIR")
-    parser.add_argument("--doc", default="", metavar="MD")
-    args = parser.parse_args()
+    args = reader_parser(__doc__).parse_args()
     out = Path(args.out)
     if args.records:
         for name in ("pays_probe", "pays_conditioning", "paper_tuning", "pays_dials", "pays_view"):
@@ -607,10 +596,10 @@ def main() -> None:
     dials, views = dial_report(out, figure), view_report(out)
     print(table, conditioning, dials, views, sep="\n\n")
     if args.doc:
-        update_doc(Path(args.doc), "pays_probe", table)
-        update_doc(Path(args.doc), "pays_conditioning", conditioning)
-        update_doc(Path(args.doc), "pays_dials", dials)
-        update_doc(Path(args.doc), "pays_view", views)
+        write_block(Path(args.doc), "pays_probe", table)
+        write_block(Path(args.doc), "pays_conditioning", conditioning)
+        write_block(Path(args.doc), "pays_dials", dials)
+        write_block(Path(args.doc), "pays_view", views)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ in place of :func:`versus`. Nothing here trains.
 
 from __future__ import annotations
 
+import argparse
 import math
 import re
 import shutil
@@ -561,6 +562,22 @@ def plot_curves(cells: Cells, games, methods, path: Path, suite: str) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def reader_parser(doc: str, records: str = "") -> argparse.ArgumentParser:
+    """The command line of a script that reads a suite's records and writes a page's blocks:
+    ``--out`` (the runs), ``--records`` (restored into ``--out`` first) and ``--doc``."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--out", default="runs/suites")
+    parser.add_argument("--records", default=records, metavar="DIR")
+    parser.add_argument("--doc", default="", metavar="MD")
+    return parser
+
+
+def write_block(doc: Path, marker: str, text: str) -> None:
+    """Put ``text`` between the ``<!-- suite:MARKER -->`` markers of ``doc``."""
+    head, tail = split_doc(doc, marker)
+    doc.write_text(f"{head}\n{text.strip()}\n{tail}")
 
 
 def split_doc(doc: Path, suite: str) -> tuple[str, str]:

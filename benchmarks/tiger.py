@@ -18,15 +18,14 @@ exact spread, between the page's ``<!-- suite:pays_tiger -->`` markers.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 from aggregate import BOOTSTRAP_SEEDS, LEVEL, Estimate, stable_verdict
-from pays import _cell_means, incomplete, score_runs, update_doc
+from pays import _cell_means, incomplete, score_runs
 from records import load_cells, restore
-from report import split_doc
+from report import reader_parser, split_doc, write_block
 from suites import DEFAULT_VIEW, SUITES, TIGER_ACCURACIES
 
 SUITE = "pays_tiger"
@@ -214,10 +213,7 @@ def diagnosis(out: Path, records: Path, name: str = SUITE) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="runs/suites")
-    parser.add_argument("--records", default="benchmarks/records", metavar="DIR")
-    parser.add_argument("--doc", default="", metavar="MD")
+    parser = reader_parser(__doc__, records="benchmarks/records")
     parser.add_argument("--measure", action="store_true", help="measure the runs in --out first")
     parser.add_argument(
         "--suite", default=SUITE, choices=[SUITE, f"{SUITE}_3e4"],
@@ -234,8 +230,8 @@ def main() -> None:
     text, inside = report(out, records, name), diagnosis(out, records, name)
     print(text, inside, sep="\n\n")
     if args.doc:
-        update_doc(Path(args.doc), name, text)
-        update_doc(Path(args.doc), f"{name}_diagnosis", inside)
+        write_block(Path(args.doc), name, text)
+        write_block(Path(args.doc), f"{name}_diagnosis", inside)
 
 
 if __name__ == "__main__":

@@ -16,12 +16,11 @@ cells are the suites' own runs (``suites.SHARED``). The table goes between the p
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
 from records import load_cells, restore
-from report import common_seeds, one_scale, score_matrix, split_doc
+from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
 from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS
 
 #: suite -> how the table names it
@@ -128,19 +127,14 @@ def table(found: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="runs/suites")
-    parser.add_argument("--records", default="", metavar="DIR")
-    parser.add_argument("--doc", default="", metavar="MD")
-    args = parser.parse_args()
+    args = reader_parser(__doc__).parse_args()
     if args.doc:
         split_doc(Path(args.doc), "trunks_learning")  # a bad --doc fails now
     found = rows(Path(args.out), Path(args.records) if args.records else None)
     text = table(found)
     print(text)
     if args.doc:
-        head, tail = split_doc(Path(args.doc), "trunks_learning")
-        Path(args.doc).write_text(f"{head}\n{text.strip()}\n{tail}")
+        write_block(Path(args.doc), "trunks_learning", text)
 
 
 if __name__ == "__main__":
