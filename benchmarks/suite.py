@@ -40,18 +40,21 @@ from torchrl_dcrl.training.sweep import run_sweep
 
 def run_all(
     suite, games, methods, seeds, frames, out: Path, view: int, threads: int,
-    cpus: int | None = None, records: Path | None = None,
+    cpus: int | None = None, records: Path | None = None, kept: list[int] | None = None,
 ) -> list[str]:  # fmt: skip
     """Run every unfinished cell (on Ray, one run per core or ``cpus // threads`` at once, if
-    installed); the failures. With ``records``, each run's record is kept as it finishes."""
+    installed); the failures. With ``records``, each run's record is kept as it finishes, and
+    the count of records kept is appended to ``kept``."""
     base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
     runs = runs_of(suite, games, methods, seeds, frames, view)
-    on_finished = (
-        (lambda: keep(out, records, suite, games, methods, frames, view)) if records else None
-    )
+    kept = [] if kept is None else kept
+
+    def on_finished() -> None:
+        kept.append(keep(out, records, suite, games, methods, frames, view))
+
     rows = run_sweep(
         runs, base, out, cpus_per_run=max(1, threads), num_cpus=cpus, table_dir=out / suite,
-        on_finished=on_finished,
+        on_finished=on_finished if records else None,
     )  # fmt: skip
     return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
 
@@ -114,16 +117,19 @@ def main() -> None:
     if records:
         if n := restore(records, out, args.suite, games, methods, frames, view):
             print(f"restored {n} finished runs from {records}")
+    kept: list[int] = []  # the records kept as runs finished, then at the end
     try:
         if not args.report_only:
             for failure in run_all(
                 args.suite, games, methods, seeds, frames, out, view, args.threads,
-                args.cpus or None, records,
+                args.cpus or None, records, kept,
             ):  # fmt: skip
                 print(f"FAILED {failure}")
     finally:  # an interrupted suite keeps what finished too
-        if records and (n := keep(out, records, args.suite, games, methods, frames, view)):
-            print(f"kept {n} new runs in {records}")
+        if records:
+            kept.append(keep(out, records, args.suite, games, methods, frames, view))
+            if n := sum(kept):
+                print(f"kept {n} new runs in {records}")
     table = report(args.suite, games, methods, out, frames, view, seeds)
     print(table)
     if args.doc:
