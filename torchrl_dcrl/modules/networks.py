@@ -403,11 +403,14 @@ def make_oracle_critic(
         True
     """
     specs = input_specs(observation_spec, observation_keys)
-    history = history_modules(name, specs, embedding, hidden, encoder, memory)
+    # built in this order (state encoder, head, then the history) so that a seed initializes
+    # every weight as it did before oracle_head existed: tests/test_behaviour.py pins the
+    # recipes' logged scalars, and the suites' records were trained with this order
     head = oracle_head(
         observation_spec, f"{name}_features", value_key, embedding=embedding, hidden=hidden,
         name=name, encoder=encoder, state_key=state_key,
     )  # fmt: skip
+    history = history_modules(name, specs, embedding, hidden, encoder, memory)
     return TensorDictSequential(*history, *head)
 
 
