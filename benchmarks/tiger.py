@@ -165,9 +165,9 @@ def diagnosis(out: Path, records: Path, name: str = SUITE) -> str:
     suite = SUITES[name]
     cells = load_cells(out, name, suite.games, list(DIAGNOSIS), suite.frames, DEFAULT_VIEW)
     lines = [
-        "| accuracy | method | runs | final training return | steps an episode, exact "
-        "| exact Var_{s\\|h} V(h, s) |",
-        "|---|---|---|---|---|---|",
+        "| accuracy | method | runs | final training return | value of the final policy, exact "
+        "| steps an episode, exact | exact Var_{s\\|h} V(h, s) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for game, accuracy in zip(suite.games, TIGER_ACCURACIES, strict=True):
         for method in DIAGNOSIS:
@@ -177,9 +177,10 @@ def diagnosis(out: Path, records: Path, name: str = SUITE) -> str:
                 continue
             steps = np.mean([f["steps"] for f in figures])
             spread = np.mean([f["spread"] for f in figures])
+            value = np.mean([f.get("value", np.nan) for f in figures])
             lines.append(
-                f"| {accuracy} | {method} | {len(runs)} | {np.mean(runs):.3f} | {steps:.2f} "
-                f"| {spread:.3f} |"
+                f"| {accuracy} | {method} | {len(runs)} | {np.mean(runs):.3f} | {value:.3f} "
+                f"| {steps:.2f} | {spread:.3f} |"
             )
     # the one change: DCRL without the clip minus DCRL, runs resampled within each accuracy
     pair = ["dcrl_noclip", "dcrl"]

@@ -1258,6 +1258,7 @@ def test_the_tiger_report_reads_the_slope_of_dcrls_margin_over_the_exact_spread(
                 figures = {
                     "spread": spread,
                     "steps": 1.0,
+                    "value": 0.25,
                     "snr_dual_minus_oracle": [0.01, 0.0, 0.02],
                 }
                 target = records / "pays_tiger" / game / method / f"seed{seed}" / "exact.json"
@@ -1280,7 +1281,7 @@ def test_the_tiger_report_reads_the_slope_of_dcrls_margin_over_the_exact_spread(
     for game, accuracy in zip(suites.TIGER_GAMES, suites.TIGER_ACCURACIES, strict=True):
         d = 0.3 - dcrl[game]
         assert f"| {accuracy} | {d:+.3f} [{d:+.3f}, {d:+.3f}] **" in text
-    assert "| 0.5 | dcrl | 5 | 0.670 | " in text  # the runs' mean, from their summaries
+    assert "| 0.5 | dcrl | 5 | 0.670 | 0.250 | 1.00 | 0.900 |" in text  # summaries, exact.json
     (records / "pays_tiger" / suites.TIGER_GAMES[2] / "uaac" / "seed4" / "exact.json").unlink()
     assert tiger.report(tmp_path, records).startswith(
         "Runs done, not measured yet (`--measure`): Tiger-0.7-v0/uaac."
