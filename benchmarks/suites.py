@@ -288,8 +288,17 @@ PAYS_PROBE_METHODS = ("uaac", "dcrl")
 #: issue 40 part 2 onward: the probed games that discriminate, as benchmarks/pays.py's
 #: pre-registered rule picks them from pays_probe's records once every candidate is probed (a
 #: test checks the list against the records; empty until then), then DistShift1
-PAYS_GAMES: list[str] = []
+PAYS_GAMES: list[str] = [
+    "MiniGrid-Dynamic-Obstacles-Random-5x5-v0",
+    "MiniGrid-Dynamic-Obstacles-Random-6x6-v0",
+    "BabyAI-GoToRedBallNoDists-v0",
+    "BabyAI-GoToRedBall-v0",
+    "BabyAI-OneRoomS8-v0",
+]
 PAYS_KNOWN = ["MiniGrid-DistShift1-v0"]
+#: fewer than 6 discriminate at 1e5, so part 1's tier 2: the candidates whose best 1e5 run
+#: reached 0.05 but not 0.3, probed at 3e5 frames (``pays_probe_3e5``; a test checks the list)
+PAYS_TIER2 = ["MiniGrid-RedBlueDoors-8x8-v0", "BabyAI-OpenRedBlueDoors-v0"]
 #: part 2's methods, each under each of the four conditionings
 PAYS_METHODS = ("recurrent", "aac", "uaac", "dcrl")
 #: part 3: each dial's levels beyond the neutral one (``--state-dial <dial>=<level>``; the
@@ -302,7 +311,11 @@ DIAL_LEVELS = {
 }
 #: part 3's games, chosen from the probe by benchmarks/pays.py (``dial_games``; a test checks
 #: them against the records); empty until the probe is done
-PAYS_DIAL_GAMES: list[str] = []
+PAYS_DIAL_GAMES: list[str] = [
+    "BabyAI-GoToRedBallNoDists-v0",
+    "BabyAI-OneRoomS8-v0",
+    "MiniGrid-Dynamic-Obstacles-Random-5x5-v0",
+]
 #: part 3's and part 4's methods
 PAYS_PAIR = ("uaac", "dcrl")
 #: part 4's Tiger dial: the listening accuracy, from an ear that says nothing to a perfect one
@@ -497,6 +510,13 @@ SUITES = {
         a2c_defaults,
         100_000,
         PAYS_CANDIDATES,
+        image_only({a: {"algo": a} for a in PAYS_PROBE_METHODS}),
+    ),
+    # ... and its tier 2 at 3e5 frames (docs/results/when_dcrl_pays.md, part 1)
+    "pays_probe_3e5": Suite(
+        a2c_defaults,
+        300_000,
+        PAYS_TIER2,
         image_only({a: {"algo": a} for a in PAYS_PROBE_METHODS}),
     ),
     # issue 40 part 2: the four methods under the four conditionings on the study's games

@@ -1124,6 +1124,8 @@ def test_the_study_games_are_the_probes_choice_and_none_before_the_probe_is_done
     rows = pays.probe_rows(tmp_path)
     done = len(rows) == len(suites.PAYS_CANDIDATES) and all(r["complete"] for r in rows.values())
     assert suites.PAYS_GAMES == (pays.study_games(rows) if done else [])
+    tier2 = [g for g, r in rows.items() if done and len(pays.study_games(rows)) < 6 and r["tier2"]]
+    assert suites.PAYS_TIER2 == tier2 == suites.SUITES["pays_probe_3e5"].games
     assert suites.SUITES["pays_conditioning"].games == suites.PAYS_GAMES + pays.KNOWN
     assert suites.SUITES["trunks_pays"].games == suites.PAYS_GAMES
 
