@@ -41,6 +41,8 @@ SEED = 0
 BOOTSTRAP_SEEDS = (0, 1, 2, 3, 4)
 #: the intervals' coverage
 LEVEL = 0.95
+#: the percentiles of the bootstrap resamples that bound a LEVEL interval
+PERCENTILES = (100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2)
 
 
 def _rly():
@@ -224,7 +226,7 @@ def improvement_across_games(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> 
     wins = xs[:, :, None, :] > ys[:, None, :, :]  # [REPS, runs of x, runs of y, games]
     ties = xs[:, :, None, :] == ys[:, None, :, :]
     draws = (wins + 0.5 * ties).mean(axis=(1, 2, 3))
-    low, high = np.percentile(draws, [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2])
+    low, high = np.percentile(draws, PERCENTILES)
     return Estimate(probability_of_improvement(x, y), float(low), float(high), "games and runs")
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from aggregate import BOOTSTRAP_SEEDS, LEVEL, REPS, Estimate, stable_verdict
+from aggregate import BOOTSTRAP_SEEDS, PERCENTILES, REPS, Estimate, stable_verdict
 from records import load_cells, restore
 from report import reader_parser, write_block
 from suites import (
@@ -278,11 +278,10 @@ def _bootstrapped(per_game, statistics) -> dict[str, list[Estimate]]:
     games at the first seed, the interval printed beside the verdict's."""
     point = statistics(np.array([g.mean(axis=1) for g in per_game]).mean(axis=0))
     out = {k: [] for k in point}
-    q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
     draws = [(seed, True, "games and runs") for seed in BOOTSTRAP_SEEDS]
     for seed, games, unit in [*draws, (BOOTSTRAP_SEEDS[0], False, "runs within games")]:
         for k, v in statistics(_cell_means(per_game, seed, games_resampled=games)).items():
-            low, high = np.percentile(v, q)
+            low, high = np.percentile(v, PERCENTILES)
             out[k].append(Estimate(float(point[k]), float(low), float(high), unit))
     return out
 
@@ -452,18 +451,27 @@ def dial_games(rows: dict[str, dict[str, object]]) -> list[str]:
     return ([g for g in chosen if not split(g)] + [g for g in chosen if split(g)])[:DIAL_GAMES]
 
 
+def slope_over(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The least-squares slope of ``y`` (last axis: the levels) over the levels' ``x``.
+
+    Examples:
+        >>> float(slope_over(np.array([0.0, 0.5, 1.0]), np.array([1.0, 2.0, 3.0])))
+        2.0
+    """
+    x = np.asarray(x, dtype=float) - np.mean(x)
+    return (y * x).sum(axis=-1) / (x**2).sum()
+
+
 def slope(differences: np.ndarray) -> np.ndarray:
-    """The least-squares slope of ``differences`` (last axis: the levels) over the levels'
-    index 0, 1, ...: on each level's mean over games (each game weighs the same), which is the
-    slope over the (game, seed, level) cells when every game has the same seeds.
+    """:func:`slope_over` the levels' index 0, 1, ...: on each level's mean over games (each
+    game weighs the same), which is the slope over the (game, seed, level) cells when every
+    game has the same seeds.
 
     Examples:
         >>> round(float(slope(np.array([0.0, 0.1, 0.2, 0.3]))), 6)
         0.1
     """
-    index = np.arange(differences.shape[-1], dtype=float)
-    index -= index.mean()
-    return (differences * index).sum(axis=-1) / (index**2).sum()
+    return slope_over(np.arange(differences.shape[-1]), differences)
 
 
 def along(per_game: list[np.ndarray], levels: int) -> dict[str, list[Estimate]]:

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from torchrl_dcrl.training import read_summary
+from torchrl_dcrl.training.summary import machine
 
 ROOT = Path(__file__).parents[1]
 ENV = "MiniGrid-DoorKey-5x5-v0"
@@ -122,20 +123,6 @@ def parse_log(text: str) -> dict[str, list[dict]]:
                 {"fps": float(fps), "wall": float(wall), "return": float(ret)}
             )
     return results
-
-
-def machine() -> str:
-    """The processor, as /proc/cpuinfo names it, and the vector unit torch uses."""
-    import platform
-
-    import torch
-
-    model = platform.machine()
-    info = Path("/proc/cpuinfo")
-    if info.is_file():
-        names = [x for x in info.read_text().splitlines() if x.startswith("model name")]
-        model = names[0].split(":", 1)[1].strip() if names else model
-    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
 
 
 def table(record: dict) -> str:

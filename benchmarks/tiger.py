@@ -22,8 +22,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-from aggregate import BOOTSTRAP_SEEDS, LEVEL, Estimate, stable_verdict
-from pays import _cell_means, incomplete, score_runs
+from aggregate import BOOTSTRAP_SEEDS, PERCENTILES, Estimate, stable_verdict
+from pays import _cell_means, incomplete, score_runs, slope_over
 from records import load_cells, restore
 from report import reader_parser, split_doc, write_block
 from suites import DEFAULT_VIEW, SUITES, TIGER_ACCURACIES
@@ -43,16 +43,14 @@ def measure_run(run_dir: Path) -> dict:
     from torchrl_dcrl.diagnostics import advantage_gradient_noise
     from torchrl_dcrl.diagnostics.tiger_spread import actor_table, exact_spread
     from torchrl_dcrl.envs.tiger import tiger_accuracy
-    from torchrl_dcrl.training import TrainConfig, build_agent, load_checkpoint
+    from torchrl_dcrl.training import load_trained_actor
+    from torchrl_dcrl.training.agent import CRITIC_KINDS
 
-    state = load_checkpoint(str(run_dir))
-    config = TrainConfig(**state["config"])
-    agent = build_agent(config)
-    agent.loss.load_state_dict(state["loss"])
-    table = actor_table(ActorStep(agent.actor), max_steps=8)
+    actor, config, _ = load_trained_actor(str(run_dir))
+    table = actor_table(ActorStep(actor), max_steps=8)
     spread = exact_spread(table, tiger_accuracy(config.env), 8, config.gamma)
     out = {"spread": spread.spread, "value": spread.value, "steps": spread.steps}
-    if agent.oracle_critic is not None and agent.standard_critic is not None:
+    if CRITIC_KINDS[config.algo] == ("hs", "h"):  # V(h, s) and V(h): all three advantages
         torch.manual_seed(0)
         noise = advantage_gradient_noise(run_dir, batches=8, seed=0)
         out["snr"] = {kind: g.snr for kind, g in noise.gradients.items()}
@@ -86,15 +84,17 @@ def _figures(records: Path, game: str, method: str, name: str = SUITE) -> dict[i
     }
 
 
-def slope_over(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Least-squares slope of ``y`` (last axis: the levels) over ``x``.
+def _level_draws(per_level: list[np.ndarray], seed: int) -> np.ndarray:
+    """``[reps, levels, cells]``: each level's cell means on resamples of that level's runs
+    alone, the levels kept (one game per level, runs resampled within it).
 
     Examples:
-        >>> float(slope_over(np.array([0.0, 0.5, 1.0]), np.array([1.0, 2.0, 3.0])))
-        2.0
+        >>> levels = [np.array([[1.0, 1.0], [0.0, 0.0]]), np.array([[0.0, 1.0], [0.5, 0.5]])]
+        >>> draws = _level_draws(levels, seed=0)
+        >>> draws.shape[1:], float(draws[:, 0, 0].min()), float(draws[:, 1, 1].max())
+        ((2, 2), 1.0, 0.5)
     """
-    x = x - x.mean()
-    return ((y - y.mean(axis=-1, keepdims=True)) * x).sum(axis=-1) / (x**2).sum()
+    return np.stack([_cell_means([g], seed, games_resampled=False) for g in per_level], axis=1)
 
 
 def report(out: Path, records: Path, name: str = SUITE) -> str:
@@ -116,16 +116,12 @@ def report(out: Path, records: Path, name: str = SUITE) -> str:
         ]
     )
     point = np.array([g.mean(axis=1) for g in per_game])  # [levels, 2]
-    q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
     diffs, slopes = [], []
     for seed in BOOTSTRAP_SEEDS:
-        # runs resampled within each accuracy, the accuracies kept: one game per level
-        draws = np.stack(
-            [_cell_means([g], seed, games_resampled=False) for g in per_game], axis=1
-        )  # [reps, levels, 2]
+        draws = _level_draws(per_game, seed)  # [reps, levels, 2]
         d = draws[..., 0] - draws[..., 1]
-        diffs.append(np.percentile(d, q, axis=0))  # [2, levels]
-        low, high = np.percentile(slope_over(spread, d), q)
+        diffs.append(np.percentile(d, PERCENTILES, axis=0))  # [2, levels]
+        low, high = np.percentile(slope_over(spread, d), PERCENTILES)
         slopes.append(
             Estimate(float(slope_over(spread, point[:, 0] - point[:, 1])), low, high, "runs")
         )
@@ -191,13 +187,13 @@ def diagnosis(out: Path, records: Path, name: str = SUITE) -> str:
             "| accuracy | `dcrl_noclip` minus `dcrl`, final training return (runs resampled) |",
             "|---|---|",
         ]
-        q = [100 * (1 - LEVEL) / 2, 100 * (1 + LEVEL) / 2]
-        for runs, accuracy in zip(score_runs(cells, seeds, pair), TIGER_ACCURACIES, strict=True):
+        per_level = score_runs(cells, seeds, pair)
+        draws = [_level_draws(per_level, seed) for seed in BOOTSTRAP_SEEDS]  # [reps, levels, 2]
+        for i, (runs, accuracy) in enumerate(zip(per_level, TIGER_ACCURACIES, strict=True)):
             point = float(runs[0].mean() - runs[1].mean())
             found = []
-            for seed in BOOTSTRAP_SEEDS:
-                draws = _cell_means([runs], seed, games_resampled=False)
-                low, high = np.percentile(draws[:, 0] - draws[:, 1], q)
+            for d in draws:
+                low, high = np.percentile(d[:, i, 0] - d[:, i, 1], PERCENTILES)
                 found.append(Estimate(point, float(low), float(high), "runs"))
             lines.append(f"| {accuracy} | {found[0].text()} **{stable_verdict(found, 0.0)}** |")
     half = suite.frames // 2

@@ -13,7 +13,6 @@ variance, a difference of nearly equal numbers, by its ``1 - EV``).
 from __future__ import annotations
 
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import torch
 
 from torchrl_dcrl.training import TrainConfig, a2c_defaults, ppo_defaults, train
 from torchrl_dcrl.training.plotting import read_scalar
+from torchrl_dcrl.training.summary import machine
 
 GOLDEN = Path(__file__).parent / "golden" / "behaviour.json"
 SMALL = {
@@ -48,14 +48,8 @@ CASES = {
 UNTIMED = ("fps",)
 
 
-def cpu() -> str:
-    """What decides the floating-point results: the processor and the vector unit torch uses."""
-    model = platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [x for x in cpuinfo.read_text().splitlines() if x.startswith("model name")]
-        model = names[0].split(":", 1)[1].strip() if names else model
-    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
+#: what decides the floating-point results (the golden file records it)
+cpu = machine
 
 
 def scalars(log_dir: Path) -> dict[str, list[list[float]]]:

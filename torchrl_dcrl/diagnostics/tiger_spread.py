@@ -12,6 +12,7 @@ off a trained actor, one LSTM step per level of the history tree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import torch
@@ -58,6 +59,7 @@ def exact_spread(
     def p_heard(o: int, s: int) -> float:  # s: 0 left, 1 right; o: the side heard
         return accuracy if o == s else 1 - accuracy
 
+    @cache  # every history's value is read by its parent and by the spread loop
     def value(h: History, s: int) -> float:
         pi = table[h]
         opened = pi[1] * (-REWARD if s == 0 else REWARD) + pi[2] * (REWARD if s == 0 else -REWARD)

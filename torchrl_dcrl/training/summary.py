@@ -8,7 +8,14 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SUMMARY", "SUMMARY_NUMBERS", "json_ready", "read_summary", "write_summary"]
+__all__ = [
+    "SUMMARY",
+    "SUMMARY_NUMBERS",
+    "json_ready",
+    "machine",
+    "read_summary",
+    "write_summary",
+]
 
 #: the file's name in a run's log dir
 SUMMARY = "summary.json"
@@ -33,6 +40,24 @@ def json_ready(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [json_ready(v) for v in value]
     return value
+
+
+def machine() -> str:
+    """What decides a run's floating-point results: the processor and torch's vector unit.
+
+    The processor as /proc/cpuinfo names it; returns are exact for one such machine, not
+    across machines.
+    """
+    import platform
+
+    import torch
+
+    model = platform.machine()
+    info = Path("/proc/cpuinfo")
+    if info.is_file():
+        names = [x for x in info.read_text().splitlines() if x.startswith("model name")]
+        model = names[0].split(":", 1)[1].strip() if names else model
+    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
 
 
 def write_summary(log_dir: str | Path, summary: dict[str, Any]) -> Path:
