@@ -4,12 +4,14 @@
 
 Part 1 reads ``pays_probe`` (DCRL and UAAC, seeds 0-1, 1e5 frames on the candidates of
 ``suites.PAYS_CANDIDATES``) and chooses the study's games by the page's pre-registered rule
-(:func:`discriminates`, :func:`study_games`); the table goes between the page's
-``<!-- suite:pays_probe -->`` markers. Part 2 reads ``pays_conditioning`` (four methods under
-four conditionings on the study's games) and ``paper_tuning`` (the same on the three tuning
-games, reported apart): each method's mean under each conditioning, over them and at its worst,
-and DCRL minus each baseline under each, over them and worst against worst
-(:func:`conditioning_bootstrap`), between the ``<!-- suite:pays_conditioning -->`` markers.
+(:func:`discriminates`, :func:`study_games`), then tier 2's (``pays_probe_3e5``,
+:func:`tier2_games`); the table goes between the page's ``<!-- suite:pays_probe -->``
+markers. Part 2 reads ``pays_conditioning`` and ``pays_conditioning_3e5`` (four methods under
+four conditionings on the study's games, tier 2's at 3e5 frames) and ``paper_tuning`` (the same
+on the three tuning games, reported apart): each method's mean under each conditioning, over
+them and at its worst, and DCRL minus each baseline under each, over them and worst against
+worst (:func:`conditioning_bootstrap`), and the interim reading of the page's run order
+(:func:`interim_reading`), between the ``<!-- suite:pays_conditioning -->`` markers.
 Nothing here trains: the runs are ``suite.py``'s.
 """
 
@@ -29,6 +31,7 @@ from suites import (
     PAYS_KNOWN,
     PAYS_METHODS,
     PAYS_PROBE_METHODS,
+    PAYS_TIER2,
     SUITES,
 )
 
@@ -69,18 +72,19 @@ def discriminates(scores: list[float]) -> dict[str, object]:
     }
 
 
-def probe_rows(out: Path, seeds=(0, 1)) -> dict[str, dict[str, object]]:
-    """Each probed candidate's runs and, once all its runs are done, :func:`discriminates`.
+def probe_rows(out: Path, seeds=(0, 1), name: str = "pays_probe") -> dict[str, dict[str, object]]:
+    """Each probed candidate's runs and, once all its runs are done, :func:`discriminates`
+    (``name``: ``pays_probe``, or ``pays_probe_3e5`` for tier 2).
 
     A candidate with some runs missing is listed with ``complete`` False and no verdict; one
     with none is left out.
     """
-    suite = SUITES["pays_probe"]
+    suite = SUITES[name]
     cells = load_cells(
-        out, "pays_probe", PAYS_CANDIDATES, PAYS_PROBE_METHODS, suite.frames, DEFAULT_VIEW, seeds
+        out, name, suite.games, PAYS_PROBE_METHODS, suite.frames, DEFAULT_VIEW, seeds
     )
     rows = {}
-    for game in PAYS_CANDIDATES:
+    for game in suite.games:
         runs = {m: cells[game, m] for m in PAYS_PROBE_METHODS}
         scores = {m: [r.summary["train_return"] for r in rs] for m, rs in runs.items()}
         flat = [s for v in scores.values() for s in v]
@@ -92,23 +96,37 @@ def probe_rows(out: Path, seeds=(0, 1)) -> dict[str, dict[str, object]]:
     return rows
 
 
-def study_games(rows: dict[str, dict[str, object]]) -> list[str]:
-    """The probed games that discriminate, widest spread first (at most :data:`MOST`)."""
+def study_games(rows: dict[str, dict[str, object]], most: int = MOST) -> list[str]:
+    """The probed games that discriminate, widest spread first (at most ``most``)."""
     chosen = sorted(
         (g for g, r in rows.items() if r.get("complete", True) and r["discriminates"]),
         key=lambda g: -rows[g]["spread"],
     )
-    return chosen[:MOST]
+    return chosen[:most]
 
 
-def probe_table(rows: dict[str, dict[str, object]]) -> str:
-    """Part 1's generated table: each candidate's runs, its spread and the rule's verdict."""
+def tier2_done(tier2: dict[str, dict[str, object]]) -> bool:
+    """Every tier-2 candidate (``suites.PAYS_TIER2``) has all its runs."""
+    return all(tier2.get(g, {}).get("complete", False) for g in PAYS_TIER2)
+
+
+def tier2_games(
+    rows: dict[str, dict[str, object]], tier2: dict[str, dict[str, object]]
+) -> list[str]:
+    """The tier-2 games that join the study: once every tier-2 candidate is probed, those that
+    discriminate at 3e5 frames, widest first, as many as the 1e5 games leave room for."""
+    if not tier2_done(tier2):
+        return []
+    return study_games(tier2, MOST - len(study_games(rows)))
+
+
+def _probe_lines(rows: dict[str, dict[str, object]], chosen: list[str], tier: int) -> list[str]:
+    """One tier's rows: each candidate's runs, its spread and the rule's verdict."""
     lines = [
         "| game | UAAC (seeds 0, 1) | DCRL (seeds 0, 1) | best | spread | learned | saturated "
         "| verdict |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    chosen = study_games(rows)
     for game in sorted(rows, key=lambda g: (not rows[g]["complete"], -rows[g]["spread"])):
         r = rows[game]
         runs = {m: ", ".join(f"{s:.2f}" for s in r["scores"][m]) or "-" for m in PAYS_PROBE_METHODS}
@@ -120,8 +138,8 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
             continue
         verdict = (
             "**study game**" if game in chosen
-            else "discriminates, beyond the 8" if r["discriminates"]
-            else "tier 2 candidate" if r["tier2"]
+            else f"discriminates, beyond the {MOST}" if r["discriminates"]
+            else "tier 2 candidate" if r["tier2"] and tier == 1
             else "saturated" if r["saturated"] and r["learned"]
             else "not learned"
         )  # fmt: skip
@@ -130,6 +148,17 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
             f"| {'yes' if r['learned'] else 'no'} | {'yes' if r['saturated'] else 'no'} "
             f"| {verdict} |"
         )
+    return lines
+
+
+def probe_table(
+    rows: dict[str, dict[str, object]], tier2: dict[str, dict[str, object]] | None = None
+) -> str:
+    """Part 1's generated table: each candidate's runs, its spread and the rule's verdict,
+    then, where the rule calls it, tier 2's (``tier2``: :func:`probe_rows` of
+    ``pays_probe_3e5``)."""
+    chosen = study_games(rows)
+    lines = _probe_lines(rows, chosen, tier=1)
     missing = [g for g in PAYS_CANDIDATES if not rows.get(g, {}).get("complete")]
     found = len(chosen)
     lines += [
@@ -137,12 +166,29 @@ def probe_table(rows: dict[str, dict[str, object]]) -> str:
         f"{found} of {len(rows) - sum(not r['complete'] for r in rows.values())} fully probed "
         "candidates discriminate at 1e5 frames"
         + (f" ({len(missing)} not fully probed yet: {', '.join(missing)})" if missing else "")
-        + f". The study's games: {', '.join(chosen + KNOWN) or 'none yet'}"
-        + (" (DistShift1 added as the page says)." if chosen else "."),
+        + ".",
     ]
     if found < 6 and not missing:
-        tier2 = [g for g, r in rows.items() if r["tier2"]]
-        lines.append(f"Fewer than 6: tier 2 (3e5 frames) on {', '.join(tier2) or 'no candidate'}.")
+        called = [g for g, r in rows.items() if r["tier2"]]
+        lines.append(f"Fewer than 6: tier 2 (3e5 frames) on {', '.join(called) or 'no candidate'}.")
+        tier2 = tier2 or {}
+        joined = tier2_games(rows, tier2)
+        if tier2:
+            lines += ["", "**Tier 2, 3e5 frames**", "", *_probe_lines(tier2, joined, tier=2)]
+        if tier2_done(tier2):
+            lines += [
+                "",
+                f"{len(joined)} of {len(tier2)} tier-2 candidates discriminate at 3e5 frames.",
+            ]
+        else:
+            lines += ["", f"Tier 2 not complete: {sum(r['runs'] for r in tier2.values())} of "
+                      f"{2 * len(PAYS_PROBE_METHODS) * len(called)} runs."]  # fmt: skip
+        chosen = chosen + joined
+    lines += [""] if tier2 is not None and found < 6 and not missing else []
+    lines.append(
+        f"The study's games: {', '.join(chosen + KNOWN) or 'none yet'}"
+        + (" (DistShift1 added as the page says)." if chosen else ".")
+    )
     return "\n".join(lines)
 
 
@@ -392,26 +438,70 @@ def success_table(cells, games) -> str:
     return "\n".join(lines)
 
 
+#: the interim reading's cells (the page's run order: steps (a) and (b))
+INTERIM_METHODS, INTERIM_CONDITIONINGS = ("uaac", "dcrl"), ("scale_layer", "raw_none")
+
+
+def interim_reading(cells, games) -> str:
+    """Part 2's interim reading: DCRL minus UAAC under ``raw_none`` and ``scale_layer``, once
+    those cells have every seed of their games (0-4 on a game that these cells show split),
+    with the verdict rule's intervals. It decides nothing (the page's run order)."""
+    keys = [f"{m}-{c}" for m in INTERIM_METHODS for c in INTERIM_CONDITIONINGS]
+    split = split_games(cells, games, keys)
+    seeds = required_seeds(games, split)
+    if lacking := incomplete(cells, seeds, keys):
+        return f"Interim reading not yet drawn: {len(lacking)} of its cells lack seeds."
+    per_game = score_runs(cells, seeds, keys)
+    found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
+    means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)
+    mean = dict(zip(keys, means, strict=True))
+    return "\n".join(
+        [
+            f"**Interim reading** (decides nothing; the page's run order): {len(games)} games, "
+            f"split by these cells: {', '.join(split) or 'none'}.",
+            "",
+            "| | " + " | ".join(f"`{c}`" for c in INTERIM_CONDITIONINGS) + " |",
+            "|---|---|---|",
+            *(
+                f"| {m} | " + " | ".join(f"{mean[f'{m}-{c}']:.3f}" for c in INTERIM_CONDITIONINGS)
+                + " |"
+                for m in INTERIM_METHODS
+            ),
+            "| DCRL minus UAAC | "
+            + " | ".join(_estimate_text(found[f"uaac {c}"]) for c in INTERIM_CONDITIONINGS)
+            + " |",
+        ]
+    )  # fmt: skip
+
+
 def conditioning_report(out: Path) -> str:
-    """Part 2's generated block: the study's games, the split games, then the tuning games."""
-    study = SUITES["pays_conditioning"]
+    """Part 2's generated block: the study's games (the 1e5 ones and tier 2's at 3e5), the
+    split games, the interim reading, then the tuning games."""
+    study, tier2 = SUITES["pays_conditioning"], SUITES["pays_conditioning_3e5"]
     if not study.games[: -len(PAYS_KNOWN)]:
         return "Not started: the study's games are chosen once the probe is done (part 1)."
     methods = list(study.methods)
     cells = load_cells(out, "pays_conditioning", study.games, methods, study.frames, DEFAULT_VIEW)
-    split = split_games(cells, study.games, methods)
+    cells |= load_cells(
+        out, "pays_conditioning_3e5", tier2.games, methods, tier2.frames, DEFAULT_VIEW
+    )
+    games = study.games + tier2.games
+    split = split_games(cells, games, methods)
     tuning = SUITES["paper_tuning"]
     tuning_cells = load_cells(
         out, "paper_tuning", tuning.games, methods, tuning.frames, DEFAULT_VIEW
     )
     return "\n".join(
         [
-            "**The study's games**",
+            "**The study's games**"
+            + (f" (at 3e5 frames: {', '.join(tier2.games)})" if tier2.games else ""),
             "",
-            conditioning_tables(cells, study.games, split=split),
+            conditioning_tables(cells, games, split=split),
             "",
             f"Split games (seeds 3-4 in every cell): {', '.join(split) or 'none'}.",
             *(["", success_table(cells, split)] if split else []),
+            "",
+            interim_reading(cells, study.games),
             "",
             "**The three tuning games, apart** (`paper_tuning` as it stands; no verdict)",
             "",
@@ -592,13 +682,16 @@ def main() -> None:
     args = reader_parser(__doc__).parse_args()
     out = Path(args.out)
     if args.records:
-        for name in ("pays_probe", "pays_conditioning", "paper_tuning", "pays_dials", "pays_view"):
+        for name in (
+            "pays_probe", "pays_probe_3e5", "pays_conditioning", "pays_conditioning_3e5",
+            "paper_tuning", "pays_dials", "pays_view",
+        ):  # fmt: skip
             suite = SUITES[name]
             restore(
                 Path(args.records), out, name, suite.games, list(suite.methods), suite.frames,
                 DEFAULT_VIEW,
             )  # fmt: skip
-    table = probe_table(probe_rows(out))
+    table = probe_table(probe_rows(out), probe_rows(out, name="pays_probe_3e5"))
     conditioning = conditioning_report(out)
     figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None
     dials, views = dial_report(out, figure), view_report(out)

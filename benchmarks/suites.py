@@ -299,6 +299,10 @@ PAYS_KNOWN = ["MiniGrid-DistShift1-v0"]
 #: fewer than 6 discriminate at 1e5, so part 1's tier 2: the candidates whose best 1e5 run
 #: reached 0.05 but not 0.3, probed at 3e5 frames (``pays_probe_3e5``; a test checks the list)
 PAYS_TIER2 = ["MiniGrid-RedBlueDoors-8x8-v0", "BabyAI-OpenRedBlueDoors-v0"]
+#: the tier-2 games that discriminate at 3e5 frames (benchmarks/pays.py's rule on
+#: pays_probe_3e5's records; a test checks the list; empty until the tier-2 probe is done):
+#: part 2 studies them at 3e5 (``pays_conditioning_3e5``), parts 3-4 do not
+PAYS_GAMES_3E5: list[str] = []
 #: part 2's methods, each under each of the four conditionings
 PAYS_METHODS = ("recurrent", "aac", "uaac", "dcrl")
 #: part 3: each dial's levels beyond the neutral one (``--state-dial <dial>=<level>``; the
@@ -528,6 +532,15 @@ SUITES = {
             {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
         ),
     ),
+    # ... and on the tier-2 games at their 3e5 frames
+    "pays_conditioning_3e5": Suite(
+        a2c_defaults,
+        300_000,
+        PAYS_GAMES_3E5,
+        image_only(
+            {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
+        ),
+    ),
     # issue 40 part 3: DCRL and UAAC along each dial of the state's quality
     "pays_dials": Suite(a2c_defaults, 100_000, PAYS_DIAL_GAMES, image_only(dial_methods())),
     # issue 40 part 4: the same games at the views 5 and 7 (a cell's own agent_view_size, so
@@ -608,6 +621,10 @@ SHARED = {
     },
     # the default's cells are the probe's runs on the probed games and paper_27's on DistShift1;
     # a baseline at its TUNED conditioning is paper_27_tuned's run on DistShift1
+    # a tier-2 game's default DCRL and UAAC cells are its tier-2 probe's runs
+    "pays_conditioning_3e5": {
+        f"{m}-scale_layer": ("pays_probe_3e5", m) for m in PAYS_PROBE_METHODS
+    },
     "pays_conditioning": {
         **{
             f"{m}-scale_layer": [("pays_probe", m), ("paper_27", m)]

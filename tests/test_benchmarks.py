@@ -1128,6 +1128,68 @@ def test_the_study_games_are_the_probes_choice_and_none_before_the_probe_is_done
     assert suites.PAYS_TIER2 == tier2 == suites.SUITES["pays_probe_3e5"].games
     assert suites.SUITES["pays_conditioning"].games == suites.PAYS_GAMES + pays.KNOWN
     assert suites.SUITES["trunks_pays"].games == suites.PAYS_GAMES
+    # tier 2's games are its probe's choice, none before it is done, and part 2 runs them at 3e5
+    tier2_probe = suites.SUITES["pays_probe_3e5"]
+    benchmark("records").restore(
+        records, tmp_path, "pays_probe_3e5", tier2_probe.games, list(tier2_probe.methods),
+        tier2_probe.frames, 3,
+    )  # fmt: skip
+    tier2_rows = pays.probe_rows(tmp_path, name="pays_probe_3e5")
+    assert suites.PAYS_GAMES_3E5 == pays.tier2_games(rows, tier2_rows)
+    assert suites.SUITES["pays_conditioning_3e5"].games == suites.PAYS_GAMES_3E5
+    assert suites.SUITES["pays_conditioning_3e5"].frames == tier2_probe.frames == 300_000
+
+
+def test_tier_2_adds_the_games_that_discriminate_at_3e5_once_every_candidate_is_probed(
+    tmp_path,
+):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    first, second = suites.PAYS_TIER2
+    # at 1e5 three games discriminate: room for five more of tier 2's
+    rows = {f"g{i}": pays.discriminates([0.9, 0.9, 0.1, 0.0]) for i in range(3)}
+    for game, values in ((first, (0.6, 0.1)), (second, (0.9, 0.85))):
+        for m in suites.PAYS_PROBE_METHODS:
+            for seed, v in enumerate(values):
+                _write_summary(tmp_path / "pays_probe_3e5" / game / m, seed, v, 0)
+    tier2 = pays.probe_rows(tmp_path, name="pays_probe_3e5")
+    # the first learns and splits (0.6 against 0.1); the second is saturated (0.85 >= 0.8 x 0.9)
+    assert tier2[first]["discriminates"] and tier2[second]["saturated"]
+    assert pays.tier2_games(rows, tier2) == [first]
+    # with the 1e5 games at the most, tier 2 adds none
+    full = {f"g{i}": pays.discriminates([0.9, 0.9, 0.1, 0.0]) for i in range(pays.MOST)}
+    assert pays.tier2_games(full, tier2) == []
+    # one run missing: no tier-2 game yet, and the table says the tier is incomplete
+    (tmp_path / "pays_probe_3e5" / second / "dcrl" / "seed1" / "summary.json").unlink()
+    tier2 = pays.probe_rows(tmp_path, name="pays_probe_3e5")
+    assert pays.tier2_games(rows, tier2) == []
+
+
+def test_part_2s_interim_reading_is_dcrl_minus_uaac_under_two_conditionings_once_complete():
+    pays = benchmark("pays")
+    from types import SimpleNamespace as Run
+
+    def cell(*values):
+        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
+
+    # two games, seeds 0-2, no run on both sides of 0.5 in a cell: DCRL - UAAC is
+    # (0.4 + 0.2) / 2 = 0.3 under raw_none and (0.0 + -0.1) / 2 = -0.05 under scale_layer
+    cells = {}
+    for game, (raw, scaled) in {"a": (0.4, 0.0), "b": (0.2, -0.1)}.items():
+        cells[game, "uaac-raw_none"] = cell(0.1, 0.1, 0.1)
+        cells[game, "dcrl-raw_none"] = cell(*[0.1 + raw] * 3)
+        cells[game, "uaac-scale_layer"] = cell(0.3, 0.3, 0.3)
+        cells[game, "dcrl-scale_layer"] = cell(*[0.3 + scaled] * 3)
+    text = pays.interim_reading(cells, ["a", "b"])
+    row = next(line for line in text.splitlines() if line.startswith("| DCRL minus UAAC"))
+    scaled, raw = row.split(" | ")[1:3]
+    assert scaled.startswith("-0.050 [-0.100, +0.000]")
+    assert raw.startswith("+0.300 [+0.200, +0.400]")
+    assert "split by these cells: none" in text
+    # a run on each side of 0.5 makes game a split: seeds 3-4 are then needed in its cells
+    cells["a", "dcrl-raw_none"] = cell(0.9, 0.1, 0.1)
+    assert pays.interim_reading(cells, ["a", "b"]) == (
+        "Interim reading not yet drawn: 4 of its cells lack seeds."
+    )
 
 
 def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_resample():
