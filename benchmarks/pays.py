@@ -257,8 +257,16 @@ def score_runs(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[np.ndarra
     return out
 
 
+def _missing_runs(lacking: list[str]) -> int:
+    """The runs that :func:`incomplete`'s lines lack, in all."""
+    return sum(len(line.rsplit(": seeds ", 1)[1].split(", ")) for line in lacking)
+
+
 def _incomplete_text(lacking: list[str]) -> str:
-    return f"Incomplete: {len(lacking)} cells lack seeds (first: {lacking[0]})."
+    return (
+        f"Incomplete: {len(lacking)} cells lack seeds, {_missing_runs(lacking)} runs in all "
+        f"(first: {lacking[0]})."
+    )
 
 
 def _cell_means(
@@ -450,7 +458,10 @@ def interim_reading(cells, games) -> str:
     split = split_games(cells, games, keys)
     seeds = required_seeds(games, split)
     if lacking := incomplete(cells, seeds, keys):
-        return f"Interim reading not yet drawn: {len(lacking)} of its cells lack seeds."
+        return (
+            f"Interim reading not yet drawn: {len(lacking)} of its cells lack seeds, "
+            f"{_missing_runs(lacking)} runs in all."
+        )
     per_game = score_runs(cells, seeds, keys)
     found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
     means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)

@@ -1188,7 +1188,7 @@ def test_part_2s_interim_reading_is_dcrl_minus_uaac_under_two_conditionings_once
     # a run on each side of 0.5 makes game a split: seeds 3-4 are then needed in its cells
     cells["a", "dcrl-raw_none"] = cell(0.9, 0.1, 0.1)
     assert pays.interim_reading(cells, ["a", "b"]) == (
-        "Interim reading not yet drawn: 4 of its cells lack seeds."
+        "Interim reading not yet drawn: 4 of its cells lack seeds, 8 runs in all."
     )
 
 
@@ -1218,10 +1218,13 @@ def test_part_2_draws_nothing_until_every_cell_has_its_games_seeds(tmp_path):
     }
     assert "1 games, 3 seeds a game" in pays.conditioning_tables(cells, ["g"])
     text = pays.conditioning_tables(cells, ["g"], split=["g"])
-    assert text == "Incomplete: 16 cells lack seeds (first: g/recurrent-scale_layer: seeds 3, 4)."
+    assert text == (
+        "Incomplete: 16 cells lack seeds, 32 runs in all (first: g/recurrent-scale_layer: "
+        "seeds 3, 4)."
+    )
     cells["g", keys[5]] = cells["g", keys[5]][:2]  # one cell without seed 2
     text = pays.conditioning_tables(cells, ["g"])
-    assert text == f"Incomplete: 1 cells lack seeds (first: g/{keys[5]}: seeds 2)."
+    assert text == f"Incomplete: 1 cells lack seeds, 1 runs in all (first: g/{keys[5]}: seeds 2)."
 
 
 def test_the_within_games_interval_keeps_the_games_and_resamples_their_runs():
@@ -1264,7 +1267,7 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
                     cell = tmp_path / "pays_dials" / game / f"{m}-noise={level}"
                     _write_summary(cell, seed, value + jitter, 0)
     text = pays.dial_report(tmp_path, tmp_path / "dials.png", games=games)
-    assert "`distractors`: Incomplete: 12 cells lack seeds (first: " in text
+    assert "`distractors`: Incomplete: 12 cells lack seeds, 36 runs in all (first: " in text
     rows = [line for line in text.splitlines() if line.startswith("| ")]
     assert rows[1].startswith("| neutral | 0.800 [0.79") and "| +0.000 [+0.000, +0.000]" in rows[1]
     assert "**level**; within [+0.000, +0.000] |" in rows[1] and "**better**; within" in rows[4]
