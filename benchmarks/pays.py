@@ -33,6 +33,7 @@ from suites import (
     PAYS_PROBE_METHODS,
     PAYS_TIER2,
     SUITES,
+    dial_neutral,
 )
 
 #: part 1's rule (docs/results/when_dcrl_pays.md): a game is learned when its best run scores
@@ -604,7 +605,11 @@ def _level_row(name: str, found: dict[str, list[Estimate]], i: int) -> str:
 
 def _dial_cells(dial: str) -> list[str]:
     levels = DIAL_LEVELS[dial]
-    return [m for m in ("dcrl", "uaac") for m in [m, *(f"{m}-{dial}={v}" for v in levels)]]
+    return [
+        m
+        for m in ("dcrl", "uaac")
+        for m in [dial_neutral(m, dial), *(f"{m}-{dial}={v}" for v in levels)]
+    ]
 
 
 def dial_report(out: Path, figure: Path | None = None, games=None) -> str:

@@ -327,12 +327,34 @@ TIGER_ACCURACIES = (0.5, 0.6, 0.7, 0.85, 1.0)
 TIGER_GAMES = [f"Tiger-{a}-v0" for a in TIGER_ACCURACIES]
 
 
+#: part 3's dials that run under a conditioning other than the default, and that
+#: conditioning: the state encoder's LayerNorm undoes a scale (at initialization exactly,
+#: tests/test_dials.py), so the scale dial runs without it, from ``scale_none``'s cells up
+DIAL_CONDITIONING = {"scale": "scale_none"}
+
+
+def dial_neutral(method: str, dial: str) -> str:
+    """The cell of ``method`` at ``dial``'s neutral level: the default's run, or the run of
+    the dial's conditioning (:data:`DIAL_CONDITIONING`)."""
+    return f"{method}-{DIAL_CONDITIONING[dial]}" if dial in DIAL_CONDITIONING else method
+
+
 def dial_methods() -> dict[str, dict]:
-    """Part 3's cells: DCRL and UAAC at the default, and at each dial's every other level."""
+    """Part 3's cells: DCRL and UAAC at each dial's neutral level (:func:`dial_neutral`), and
+    at its every other level."""
     return {
         **{m: {"algo": m} for m in PAYS_PAIR},
         **{
-            f"{m}-{dial}={level}": {"algo": m, "state_dial": f"{dial}={level}"}
+            f"{m}-{c}": {"algo": m, **CONDITIONINGS[c]}
+            for m in PAYS_PAIR
+            for c in sorted(set(DIAL_CONDITIONING.values()))
+        },
+        **{
+            f"{m}-{dial}={level}": {
+                "algo": m,
+                "state_dial": f"{dial}={level}",
+                **CONDITIONINGS.get(DIAL_CONDITIONING.get(dial, ""), {}),
+            }
             for m in PAYS_PAIR
             for dial, levels in DIAL_LEVELS.items()
             for level in levels
@@ -639,7 +661,14 @@ SHARED = {
         },
     },
     # the default's cells of parts 3 and 4 (at view 3) are the probe's runs
-    "pays_dials": {m: ("pays_probe", m) for m in PAYS_PAIR},
+    # ... and the scale dial's neutral level is part 2's scale_none cell
+    "pays_dials": {
+        **{m: ("pays_probe", m) for m in PAYS_PAIR},
+        **{
+            dial_neutral(m, "scale"): ("pays_conditioning", dial_neutral(m, "scale"))
+            for m in PAYS_PAIR
+        },
+    },
     "pays_view": {m: ("pays_probe", m) for m in PAYS_PAIR},
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},

@@ -1277,6 +1277,32 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
     assert (tmp_path / "dials.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_the_scale_dial_runs_without_the_layernorm_from_part_2s_scale_none_cells():
+    # the LayerNorm undoes a scale (tests/test_dials.py), so the scale dial's cells and its
+    # neutral level are scale_none's; the other dials keep the default and the probe's runs
+    suites = benchmark("suites")
+    base = {**suites.a2c_defaults(), "total_frames": 100_000, "agent_view_size": 3}
+    game = suites.PAYS_DIAL_GAMES[0]
+    [scaled] = suites.runs_of("pays_dials", [game], ["dcrl-scale=10"], [0], 100_000, 3)
+    [noisy] = suites.runs_of("pays_dials", [game], ["dcrl-noise=0.3"], [0], 100_000, 3)
+    [neutral] = suites.runs_of("pays_dials", [game], ["uaac-scale_none"], [2], 100_000, 3)
+    [theirs] = suites.runs_of("pays_conditioning", [game], ["uaac-scale_none"], [2], 100_000, 3)
+    config = {r: dataclasses.asdict(r.config(base, Path("/runs"))) for r in (scaled, noisy)}
+    assert config[scaled]["embedding_norm"] == "none" and config[scaled]["state_dial"] == "scale=10"
+    assert config[noisy]["embedding_norm"] == "layer"
+    assert neutral.name == theirs.name == f"pays_conditioning/{game}/uaac-scale_none/seed2"
+    a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (neutral, theirs))
+    assert a == b and a["embedding_norm"] == "none" and a["state_dial"] == ""
+    # a scaled cell differs from its neutral one (same method, same seed) by the dial alone
+    [same] = suites.runs_of("pays_dials", [game], ["dcrl-scale_none"], [0], 100_000, 3)
+    c = dataclasses.asdict(same.config(base, Path("/runs")))
+    differ = {k for k in c if c[k] != config[scaled][k]} - {"log_dir"}
+    assert differ == {"state_dial"}, differ
+    pays = benchmark("pays")
+    assert pays._dial_cells("scale")[0] == "dcrl-scale_none"
+    assert pays._dial_cells("noise")[0] == "dcrl"
+
+
 def test_part_4_reads_each_view_from_its_own_cell_and_the_default_at_view_3(tmp_path):
     pays, suites = benchmark("pays"), benchmark("suites")
     games = suites.PAYS_CANDIDATES[:2]

@@ -143,6 +143,27 @@ def test_at_a_neutral_level_the_oracle_critic_computes_what_it_computes_without_
         torch.testing.assert_close(values(env, dialed), expected, rtol=1e-5, atol=1e-6)
 
 
+def test_the_layernorm_undoes_the_scale_dial_and_without_it_the_dial_changes_the_values():
+    # why part 3's scale dial runs without the LayerNorm: the encoders' biases start at zero,
+    # so conv, ReLU and Linear scale with the input and the LayerNorm divides the scale out
+    # (at initialization, on a real rollout); without the LayerNorm the values move
+    def values(norm: str, scale: float) -> torch.Tensor:
+        env, _, batch = rollouts(StateDial("scale", scale))
+        torch.manual_seed(0)
+        encoder = {"grid_coding": "scale", "embedding_norm": norm}
+        critic = make_oracle_critic(env.observation_spec, observation_keys(env), encoder=encoder)
+        hidden = {"oracle_h": torch.zeros(4, 1, 64), "oracle_c": torch.zeros(4, 1, 64)}
+        with torch.no_grad():
+            steps = [batch[:, t].select(*critic.in_keys, strict=False) for t in range(0, 30, 3)]
+            return torch.cat([critic(td.clone().update(hidden))["oracle_value"] for td in steps])
+
+    for scale in (3.0, 30.0):
+        torch.testing.assert_close(values("layer", scale), values("layer", 1.0))
+    plain, scaled = values("none", 1.0), values("none", 10.0)
+    assert plain.std() > 0.01  # the states differ, and so do their values
+    assert (scaled - plain).abs().mean() > plain.std()
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [("noise=-0.1", "sigma >= 0"), ("distractors=2.5", "whole number"), ("scale=0", "> 0"),
