@@ -121,8 +121,11 @@ def tier2_games(
     return study_games(tier2, MOST - len(study_games(rows)))
 
 
-def _probe_lines(rows: dict[str, dict[str, object]], chosen: list[str], tier: int) -> list[str]:
-    """One tier's rows: each candidate's runs, its spread and the rule's verdict."""
+def _probe_lines(
+    rows: dict[str, dict[str, object]], chosen: list[str], tier: int, pending: bool = False
+) -> list[str]:
+    """One tier's rows: each candidate's runs, its spread and the rule's verdict (``pending``:
+    the tier's games are not chosen yet, since some candidate lacks runs)."""
     lines = [
         "| game | UAAC (seeds 0, 1) | DCRL (seeds 0, 1) | best | spread | learned | saturated "
         "| verdict |",
@@ -139,6 +142,7 @@ def _probe_lines(rows: dict[str, dict[str, object]], chosen: list[str], tier: in
             continue
         verdict = (
             "**study game**" if game in chosen
+            else "discriminates; the tier is not complete" if r["discriminates"] and pending
             else f"discriminates, beyond the {MOST}" if r["discriminates"]
             else "tier 2 candidate" if r["tier2"] and tier == 1
             else "saturated" if r["saturated"] and r["learned"]
@@ -175,17 +179,21 @@ def probe_table(
         tier2 = tier2 or {}
         joined = tier2_games(rows, tier2)
         if tier2:
-            lines += ["", "**Tier 2, 3e5 frames**", "", *_probe_lines(tier2, joined, tier=2)]
-        if tier2_done(tier2):
             lines += [
                 "",
-                f"{len(joined)} of {len(tier2)} tier-2 candidates discriminate at 3e5 frames.",
+                "**Tier 2, 3e5 frames**",
+                "",
+                *_probe_lines(tier2, joined, 2, not tier2_done(tier2)),
             ]
-        else:
-            lines += ["", f"Tier 2 not complete: {sum(r['runs'] for r in tier2.values())} of "
-                      f"{2 * len(PAYS_PROBE_METHODS) * len(called)} runs."]  # fmt: skip
+        runs, wanted = sum(r["runs"] for r in tier2.values()), 2 * len(PAYS_PROBE_METHODS)
+        lines += [
+            "",
+            f"{len(joined)} of {len(called)} tier-2 candidates join the study at 3e5 frames."
+            if tier2_done(tier2)
+            else f"Tier 2 not complete: {runs} of {wanted * len(called)} runs.",
+            "",
+        ]  # fmt: skip
         chosen = chosen + joined
-    lines += [""] if tier2 is not None and found < 6 and not missing else []
     lines.append(
         f"The study's games: {', '.join(chosen + KNOWN) or 'none yet'}"
         + (" (DistShift1 added as the page says)." if chosen else ".")

@@ -1164,6 +1164,53 @@ def test_tier_2_adds_the_games_that_discriminate_at_3e5_once_every_candidate_is_
     assert pays.tier2_games(rows, tier2) == []
 
 
+def test_the_probe_table_adds_tier_2s_games_widest_first_to_the_study(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    first, second = suites.PAYS_TIER2
+    # every 1e5 candidate probed, two discriminate, and the two tier-2 candidates are called
+    rows = {g: pays.discriminates([0.0, 0.0, 0.0, 0.0]) for g in suites.PAYS_CANDIDATES}
+    rows |= {g: pays.discriminates([0.1, 0.1, 0.2, 0.0]) for g in (first, second)}
+    rows |= {g: pays.discriminates([0.9, 0.9, 0.1, 0.0]) for g in suites.PAYS_CANDIDATES[:2]}
+    for r in rows.values():
+        r.update(complete=True, runs=4, scores={"uaac": [0.0, 0.0], "dcrl": [0.0, 0.0]})
+    # at 3e5 both discriminate, the second wider (0.9 - 0.0 against 0.6 - 0.1)
+    for game, (high, low) in ((first, (0.6, 0.1)), (second, (0.9, 0.0))):
+        for m in suites.PAYS_PROBE_METHODS:
+            for seed, v in enumerate((high, low)):
+                _write_summary(tmp_path / "pays_probe_3e5" / game / m, seed, v, 0)
+    tier2 = pays.probe_rows(tmp_path, name="pays_probe_3e5")
+    assert pays.tier2_games(rows, tier2) == [second, first]
+    text = pays.probe_table(rows, tier2)
+    assert "2 of 2 tier-2 candidates join the study at 3e5 frames." in text
+    games = [*suites.PAYS_CANDIDATES[:2], second, first, *pays.KNOWN]
+    assert f"The study's games: {', '.join(games)} (DistShift1" in text
+    # with one tier-2 run missing the other is not chosen yet, and says why
+    (tmp_path / "pays_probe_3e5" / first / "uaac" / "seed1" / "summary.json").unlink()
+    text = pays.probe_table(rows, pays.probe_rows(tmp_path, name="pays_probe_3e5"))
+    assert "Tier 2 not complete: 7 of 8 runs." in text
+    assert "| discriminates; the tier is not complete |" in text
+    assert f"The study's games: {', '.join([*suites.PAYS_CANDIDATES[:2], *pays.KNOWN])} (" in text
+
+
+def test_a_tier_2_games_part_2_cells_run_at_3e5_and_its_default_is_the_tier_2_probes():
+    suites = benchmark("suites")
+    base = {**suites.a2c_defaults(), "total_frames": 300_000, "agent_view_size": 3}
+    game = suites.PAYS_TIER2[0]
+    [mine] = suites.runs_of("pays_conditioning_3e5", [game], ["dcrl-scale_layer"], [1], 300_000, 3)
+    [theirs] = suites.runs_of("pays_probe_3e5", [game], ["dcrl"], [1], 300_000, 3)
+    assert mine.name == theirs.name == f"pays_probe_3e5/{game}/dcrl/seed1"
+    a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (mine, theirs))
+    assert a == b and a["total_frames"] == 300_000
+    [own] = suites.runs_of("pays_conditioning_3e5", [game], ["uaac-raw_none"], [0], 300_000, 3)
+    assert own.name == f"pays_conditioning_3e5/{game}/uaac-raw_none/seed0"
+    config = dataclasses.asdict(own.config(base, Path("/runs")))
+    assert (config["grid_coding"], config["embedding_norm"], config["algo"]) == (
+        "raw",
+        "none",
+        "uaac",
+    )
+
+
 def test_part_2s_interim_reading_is_dcrl_minus_uaac_under_two_conditionings_once_complete():
     pays = benchmark("pays")
     from types import SimpleNamespace as Run

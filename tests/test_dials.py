@@ -157,7 +157,7 @@ def test_the_layernorm_undoes_the_scale_dial_and_without_it_the_dial_changes_the
             steps = [batch[:, t].select(*critic.in_keys, strict=False) for t in range(0, 30, 3)]
             return torch.cat([critic(td.clone().update(hidden))["oracle_value"] for td in steps])
 
-    for scale in (3.0, 30.0):
+    for scale in (3.0, 10.0, 30.0):
         torch.testing.assert_close(values("layer", scale), values("layer", 1.0))
     plain, scaled = values("none", 1.0), values("none", 10.0)
     assert plain.std() > 0.01  # the states differ, and so do their values
