@@ -490,6 +490,21 @@ def interim_reading(cells, games) -> str:
             "| DCRL minus UAAC | "
             + " | ".join(_estimate_text(found[f"uaac {c}"]) for c in INTERIM_CONDITIONINGS)
             + " |",
+            "",
+            "Each game: the mean final training return of its seeds, and how many ended at or "
+            f"above {SPLIT}:",
+            "",
+            "| game | seeds | " + " | ".join(f"{m} `{c}`" for c in INTERIM_CONDITIONINGS
+                                           for m in INTERIM_METHODS) + " |",
+            "|---|---|" + "---|" * len(keys),
+            *(
+                f"| {game} | {len(seeds[game])} | " + " | ".join(
+                    f"{g[keys.index(f'{m}-{c}')].mean():.3f} "
+                    f"({int((g[keys.index(f'{m}-{c}')] >= SPLIT).sum())}/{g.shape[1]})"
+                    for c in INTERIM_CONDITIONINGS for m in INTERIM_METHODS
+                ) + " |"
+                for game, g in zip(games, per_game, strict=True)
+            ),
         ]
     )  # fmt: skip
 

@@ -1232,6 +1232,8 @@ def test_part_2s_interim_reading_is_dcrl_minus_uaac_under_two_conditionings_once
     assert scaled.startswith("-0.050 [-0.100, +0.000]")
     assert raw.startswith("+0.300 [+0.200, +0.400]")
     assert "split by these cells: none" in text
+    # each game's row: its means and successes, UAAC then DCRL under each conditioning
+    assert "| a | 3 | 0.300 (0/3) | 0.300 (0/3) | 0.100 (0/3) | 0.500 (3/3) |" in text
     # a run on each side of 0.5 makes game a split: seeds 3-4 are then needed in its cells
     cells["a", "dcrl-raw_none"] = cell(0.9, 0.1, 0.1)
     assert pays.interim_reading(cells, ["a", "b"]) == (
