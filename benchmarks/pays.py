@@ -271,6 +271,12 @@ def _missing_runs(lacking: list[str]) -> int:
     return sum(len(line.rsplit(": seeds ", 1)[1].split(", ")) for line in lacking)
 
 
+def _game_means(per_game: list[np.ndarray]) -> np.ndarray:
+    """Each cell's mean over games of its mean over the game's seeds (each game weighs the
+    same, whatever its number of seeds): the point estimate every table reads."""
+    return np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)
+
+
 def _incomplete_text(lacking: list[str]) -> str:
     return (
         f"Incomplete: {len(lacking)} cells lack seeds, {_missing_runs(lacking)} runs in all "
@@ -339,7 +345,7 @@ def _bootstrapped(per_game, statistics) -> dict[str, list[Estimate]]:
     """Each statistic of ``statistics(cell means)`` with its 95 % interval: games and runs
     resampled at each of ``aggregate.BOOTSTRAP_SEEDS``, then (last in each list) runs within
     games at the first seed, the interval printed beside the verdict's."""
-    point = statistics(np.array([g.mean(axis=1) for g in per_game]).mean(axis=0))
+    point = statistics(_game_means(per_game))
     out = {k: [] for k in point}
     draws = [(seed, True, "games and runs") for seed in BOOTSTRAP_SEEDS]
     for seed, games, unit in [*draws, (BOOTSTRAP_SEEDS[0], False, "runs within games")]:
@@ -385,7 +391,7 @@ def conditioning_tables(cells, games, verdicts: bool = True, split=()) -> str:
         return _incomplete_text(lacking)
     per_game = score_runs(cells, seeds, keys)
     counts = sorted({len(v) for v in seeds.values()})
-    means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0).reshape(len(PAYS_METHODS), -1)
+    means = _game_means(per_game).reshape(len(PAYS_METHODS), -1)
     lines = [
         f"{len(games)} games, {' or '.join(map(str, counts))} seeds a game; the mean final "
         "training return over games (each game's mean over its seeds; each game weighs the same):",
@@ -473,8 +479,10 @@ def interim_reading(cells, games) -> str:
         )
     per_game = score_runs(cells, seeds, keys)
     found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
-    means = np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)
-    mean = dict(zip(keys, means, strict=True))
+    mean = dict(zip(keys, _game_means(per_game), strict=True))
+    # the per-game table's columns: each conditioning, UAAC then DCRL
+    pairs = [(m, c) for c in INTERIM_CONDITIONINGS for m in INTERIM_METHODS]
+    columns = [keys.index(f"{m}-{c}") for m, c in pairs]
     return "\n".join(
         [
             f"**Interim reading** (decides nothing; the page's run order): {len(games)} games, "
@@ -494,14 +502,12 @@ def interim_reading(cells, games) -> str:
             "Each game: the mean final training return of its seeds, and how many ended at or "
             f"above {SPLIT}:",
             "",
-            "| game | seeds | " + " | ".join(f"{m} `{c}`" for c in INTERIM_CONDITIONINGS
-                                           for m in INTERIM_METHODS) + " |",
+            "| game | seeds | " + " | ".join(f"{m} `{c}`" for m, c in pairs) + " |",
             "|---|---|" + "---|" * len(keys),
             *(
                 f"| {game} | {len(seeds[game])} | " + " | ".join(
-                    f"{g[keys.index(f'{m}-{c}')].mean():.3f} "
-                    f"({int((g[keys.index(f'{m}-{c}')] >= SPLIT).sum())}/{g.shape[1]})"
-                    for c in INTERIM_CONDITIONINGS for m in INTERIM_METHODS
+                    f"{g[i].mean():.3f} ({int((g[i] >= SPLIT).sum())}/{g.shape[1]})"
+                    for i in columns
                 ) + " |"
                 for game, g in zip(games, per_game, strict=True)
             ),

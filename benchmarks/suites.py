@@ -327,6 +327,13 @@ TIGER_ACCURACIES = (0.5, 0.6, 0.7, 0.85, 1.0)
 TIGER_GAMES = [f"Tiger-{a}-v0" for a in TIGER_ACCURACIES]
 
 
+def conditioning_methods() -> dict[str, dict]:
+    """Part 2's cells: each of its methods under each conditioning, the image only."""
+    return image_only(
+        {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
+    )
+
+
 #: part 3's dials that run under a conditioning other than the default, and that
 #: conditioning: the state encoder's LayerNorm undoes a scale (at initialization exactly,
 #: tests/test_dials.py), so the scale dial runs without it, from ``scale_none``'s cells up
@@ -550,18 +557,14 @@ SUITES = {
         a2c_defaults,
         100_000,
         PAYS_GAMES + PAYS_KNOWN,
-        image_only(
-            {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
-        ),
+        conditioning_methods(),
     ),
     # ... and on the tier-2 games at their 3e5 frames
     "pays_conditioning_3e5": Suite(
         a2c_defaults,
         300_000,
         PAYS_GAMES_3E5,
-        image_only(
-            {f"{a}-{c}": {"algo": a, **o} for a in PAYS_METHODS for c, o in CONDITIONINGS.items()}
-        ),
+        conditioning_methods(),
     ),
     # issue 40 part 3: DCRL and UAAC along each dial of the state's quality
     "pays_dials": Suite(a2c_defaults, 100_000, PAYS_DIAL_GAMES, image_only(dial_methods())),
