@@ -1086,12 +1086,19 @@ def test_the_trunks_study_judges_each_layout_against_its_own_methods_separate_ne
     assert "| 0 x 8 | incomplete: runs on 7 of 8 games |" in trunks.table(found)
 
 
+def _a2c_run(suite: str, game: str, method: str, seed: int, frames: int = 100_000):
+    """One run of an A2C suite at view 3, and its whole config as a dict."""
+    suites = benchmark("suites")
+    [run] = suites.runs_of(suite, [game], [method], [seed], frames, 3)
+    base = {**suites.a2c_defaults(), "total_frames": frames, "agent_view_size": 3}
+    return run, dataclasses.asdict(run.config(base, Path("/runs")))
+
+
 def test_the_conditioning_study_reads_each_existing_run_from_the_suite_that_has_it():
     # the default's DCRL on a probed game is the probe's run, on DistShift1 paper_27's; UAAC at
     # its tuned conditioning on DistShift1 is paper_27_tuned's; a cell no suite holds is its own
     # and every shared cell's config is its home run's, field for field
     suites = benchmark("suites")
-    base = {**suites.a2c_defaults(), "total_frames": 100_000, "agent_view_size": 3}
     probed, known = suites.PAYS_CANDIDATES[0], "MiniGrid-DistShift1-v0"
     for game, method, expected in (
         (probed, "dcrl-scale_layer", ("pays_probe", "dcrl")),
@@ -1103,10 +1110,9 @@ def test_the_conditioning_study_reads_each_existing_run_from_the_suite_that_has_
         (known, "aac-raw_none", ("pays_conditioning", "aac-raw_none")),
     ):
         assert suites.home("pays_conditioning", method, 100_000, 3, game) == expected, method
-        [mine] = suites.runs_of("pays_conditioning", [game], [method], [1], 100_000, 3)
-        [theirs] = suites.runs_of(*expected[:1], [game], [expected[1]], [1], 100_000, 3)
+        mine, a = _a2c_run("pays_conditioning", game, method, 1)
+        theirs, b = _a2c_run(expected[0], game, expected[1], 1)
         assert mine.name == theirs.name
-        a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (mine, theirs))
         assert a == b, method
     # at another budget nothing is shared
     assert suites.home("pays_conditioning", "dcrl-scale_layer", 300_000, 3, probed) == (
@@ -1193,17 +1199,13 @@ def test_the_probe_table_adds_tier_2s_games_widest_first_to_the_study(tmp_path):
 
 
 def test_a_tier_2_games_part_2_cells_run_at_3e5_and_its_default_is_the_tier_2_probes():
-    suites = benchmark("suites")
-    base = {**suites.a2c_defaults(), "total_frames": 300_000, "agent_view_size": 3}
-    game = suites.PAYS_TIER2[0]
-    [mine] = suites.runs_of("pays_conditioning_3e5", [game], ["dcrl-scale_layer"], [1], 300_000, 3)
-    [theirs] = suites.runs_of("pays_probe_3e5", [game], ["dcrl"], [1], 300_000, 3)
+    game = benchmark("suites").PAYS_TIER2[0]
+    mine, a = _a2c_run("pays_conditioning_3e5", game, "dcrl-scale_layer", 1, 300_000)
+    theirs, b = _a2c_run("pays_probe_3e5", game, "dcrl", 1, 300_000)
     assert mine.name == theirs.name == f"pays_probe_3e5/{game}/dcrl/seed1"
-    a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (mine, theirs))
     assert a == b and a["total_frames"] == 300_000
-    [own] = suites.runs_of("pays_conditioning_3e5", [game], ["uaac-raw_none"], [0], 300_000, 3)
+    own, config = _a2c_run("pays_conditioning_3e5", game, "uaac-raw_none", 0, 300_000)
     assert own.name == f"pays_conditioning_3e5/{game}/uaac-raw_none/seed0"
-    config = dataclasses.asdict(own.config(base, Path("/runs")))
     assert (config["grid_coding"], config["embedding_norm"], config["algo"]) == (
         "raw",
         "none",
@@ -1329,23 +1331,18 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
 def test_the_scale_dial_runs_without_the_layernorm_from_part_2s_scale_none_cells():
     # the LayerNorm undoes a scale (tests/test_dials.py), so the scale dial's cells and its
     # neutral level are scale_none's; the other dials keep the default and the probe's runs
-    suites = benchmark("suites")
-    base = {**suites.a2c_defaults(), "total_frames": 100_000, "agent_view_size": 3}
-    game = suites.PAYS_DIAL_GAMES[0]
-    [scaled] = suites.runs_of("pays_dials", [game], ["dcrl-scale=10"], [0], 100_000, 3)
-    [noisy] = suites.runs_of("pays_dials", [game], ["dcrl-noise=0.3"], [0], 100_000, 3)
-    [neutral] = suites.runs_of("pays_dials", [game], ["uaac-scale_none"], [2], 100_000, 3)
-    [theirs] = suites.runs_of("pays_conditioning", [game], ["uaac-scale_none"], [2], 100_000, 3)
-    config = {r: dataclasses.asdict(r.config(base, Path("/runs"))) for r in (scaled, noisy)}
-    assert config[scaled]["embedding_norm"] == "none" and config[scaled]["state_dial"] == "scale=10"
-    assert config[noisy]["embedding_norm"] == "layer"
+    game = benchmark("suites").PAYS_DIAL_GAMES[0]
+    _, scaled = _a2c_run("pays_dials", game, "dcrl-scale=10", 0)
+    _, noisy = _a2c_run("pays_dials", game, "dcrl-noise=0.3", 0)
+    assert scaled["embedding_norm"] == "none" and scaled["state_dial"] == "scale=10"
+    assert noisy["embedding_norm"] == "layer"
+    neutral, a = _a2c_run("pays_dials", game, "uaac-scale_none", 2)
+    theirs, b = _a2c_run("pays_conditioning", game, "uaac-scale_none", 2)
     assert neutral.name == theirs.name == f"pays_conditioning/{game}/uaac-scale_none/seed2"
-    a, b = (dataclasses.asdict(r.config(base, Path("/runs"))) for r in (neutral, theirs))
     assert a == b and a["embedding_norm"] == "none" and a["state_dial"] == ""
     # a scaled cell differs from its neutral one (same method, same seed) by the dial alone
-    [same] = suites.runs_of("pays_dials", [game], ["dcrl-scale_none"], [0], 100_000, 3)
-    c = dataclasses.asdict(same.config(base, Path("/runs")))
-    differ = {k for k in c if c[k] != config[scaled][k]} - {"log_dir"}
+    _, c = _a2c_run("pays_dials", game, "dcrl-scale_none", 0)
+    differ = {k for k in c if c[k] != scaled[k]} - {"log_dir"}
     assert differ == {"state_dial"}, differ
     pays = benchmark("pays")
     assert pays._dial_cells("scale")[0] == "dcrl-scale_none"
