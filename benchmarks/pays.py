@@ -515,6 +515,55 @@ def interim_reading(cells, games) -> str:
     )  # fmt: skip
 
 
+#: the insurance reading's cells (the page's step (c1)): DCRL and UAAC under every conditioning
+INSURANCE_METHODS = ("uaac", "dcrl")
+
+
+def insurance_reading(cells, games) -> str:
+    """Part 2's insurance reading: DCRL minus UAAC under each conditioning, averaged over them,
+    and each at its own worst, once DCRL's and UAAC's cells have every seed of their games
+    (0-4 on a game that these cells show split), with the verdict rule's intervals and the
+    insurance hypothesis's verdict. Final unless AAC's or the recurrent baseline's runs split
+    another game (the page's step (c))."""
+    conds = list(CONDITIONINGS)
+    keys = [f"{m}-{c}" for m in INSURANCE_METHODS for c in conds]
+    split = split_games(cells, games, keys)
+    seeds = required_seeds(games, split)
+    if lacking := incomplete(cells, seeds, keys):
+        return (
+            f"Insurance reading not yet drawn: {len(lacking)} of its cells lack seeds, "
+            f"{_missing_runs(lacking)} runs in all."
+        )
+    per_game = score_runs(cells, seeds, keys)
+    found = conditioning_bootstrap(per_game, list(INSURANCE_METHODS), conds)
+    means = _game_means(per_game).reshape(len(INSURANCE_METHODS), -1)
+
+    def better(key: str) -> bool:
+        return stable_verdict(_across(found[key]), 0.0) == "better"
+
+    holds = better("uaac worst") and better("uaac raw_none")
+    return "\n".join(
+        [
+            f"**Insurance reading** (DCRL's and UAAC's cells; final unless step (c2) splits "
+            f"another game): {len(games)} games, split by these cells: {', '.join(split) or 'none'}.",
+            "",
+            "| | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
+            "|---" * (len(conds) + 3) + "|",
+            *(
+                f"| {m} | " + " | ".join(f"{v:.3f}" for v in row)
+                + f" | {row.mean():.3f} | {row.min():.3f} (`{conds[int(np.argmin(row))]}`) |"
+                for m, row in zip(INSURANCE_METHODS, means, strict=True)
+            ),
+            "| DCRL minus UAAC | "
+            + " | ".join(_estimate_text(found[f"uaac {c}"]) for c in [*conds, "mean", "worst"])
+            + " |",
+            "",
+            f"The insurance hypothesis **{'holds' if holds else 'does not hold'}** on these games "
+            "(worst against worst and `raw_none`, both against UAAC, must be better).",
+        ]
+    )  # fmt: skip
+
+
 def conditioning_report(out: Path) -> str:
     """Part 2's generated block: the study's games (the 1e5 ones and tier 2's at 3e5), the
     split games, the interim reading, then the tuning games."""
@@ -543,6 +592,8 @@ def conditioning_report(out: Path) -> str:
             *(["", success_table(cells, split)] if split else []),
             "",
             interim_reading(cells, study.games),
+            "",
+            insurance_reading(cells, study.games),
             "",
             "**The three tuning games, apart** (`paper_tuning` as it stands; no verdict)",
             "",

@@ -1243,6 +1243,44 @@ def test_part_2s_interim_reading_is_dcrl_minus_uaac_under_two_conditionings_once
     )
 
 
+def test_part_2s_insurance_reading_reads_dcrl_and_uaac_under_every_conditioning():
+    pays = benchmark("pays")
+    from types import SimpleNamespace as Run
+
+    def cell(value, seeds=3):
+        return [Run(seed=s, summary={"train_return": value}) for s in range(seeds)]
+
+    # UAAC scores 0.4, 0.3, 0.35, 0.1 in both games (worst: raw_none); DCRL the same but
+    # 0.3 (game a) and 0.2 (game b) under raw_none, its worst too, at 0.25 over the games
+    conds = ["scale_layer", "scale_none", "raw_layer", "raw_none"]
+    uaac = dict(zip(conds, (0.4, 0.3, 0.35, 0.1), strict=True))
+    cells = {}
+    for game, raw in {"a": 0.3, "b": 0.2}.items():
+        for c in conds:
+            cells[game, f"uaac-{c}"] = cell(uaac[c])
+            cells[game, f"dcrl-{c}"] = cell(raw if c == "raw_none" else uaac[c])
+    text = pays.insurance_reading(cells, ["a", "b"])
+    assert "| dcrl | 0.400 | 0.300 | 0.350 | 0.250 | 0.325 | 0.250 (`raw_none`) |" in text
+    assert "| uaac | 0.400 | 0.300 | 0.350 | 0.100 | 0.288 | 0.100 (`raw_none`) |" in text
+    row = next(line for line in text.splitlines() if line.startswith("| DCRL minus UAAC"))
+    values = row.split(" | ")[1:]
+    # raw_none: games resampled, each game's difference is 0.2 or 0.1
+    assert values[3].startswith("+0.150 [+0.100, +0.200]") and "**better**" in values[3]
+    # worst against worst: DCRL's worst is raw_none on every resample, 0.3 or 0.2 or between
+    assert values[5].startswith("+0.150 [+0.100, +0.200]") and "**better**" in values[5]
+    assert values[0].startswith("+0.000 [+0.000, +0.000]") and "**level**" in values[0]
+    assert "The insurance hypothesis **holds**" in text
+    # DCRL level with UAAC under raw_none: the hypothesis does not hold
+    for game in "ab":
+        cells[game, "dcrl-raw_none"] = cell(0.1)
+    assert "The insurance hypothesis **does not hold**" in pays.insurance_reading(cells, "ab")
+    # a cell short of a seed: not drawn, and it says how many runs it lacks
+    cells["b", "uaac-raw_layer"] = cell(0.35, seeds=1)
+    assert pays.insurance_reading(cells, ["a", "b"]) == (
+        "Insurance reading not yet drawn: 1 of its cells lack seeds, 2 runs in all."
+    )
+
+
 def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_resample():
     pays = benchmark("pays")
     # one game, two seeds: a resample draws each seed index from {0, 1}, the same for every
