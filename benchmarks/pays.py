@@ -544,8 +544,9 @@ def insurance_reading(cells, games) -> str:
     holds = better("uaac worst") and better("uaac raw_none")
     return "\n".join(
         [
-            f"**Insurance reading** (DCRL's and UAAC's cells; final unless step (c2) splits "
-            f"another game): {len(games)} games, split by these cells: {', '.join(split) or 'none'}.",
+            "**Insurance reading** (DCRL's and UAAC's cells; final unless step (c2) splits "
+            f"another game): {len(games)} games, split by these cells: "
+            f"{', '.join(split) or 'none'}.",
             "",
             "| | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
             "|---" * (len(conds) + 3) + "|",
