@@ -461,6 +461,24 @@ def success_table(cells, games) -> str:
     return "\n".join(lines)
 
 
+def _per_game_lines(games, per_game: list[np.ndarray], columns: dict[str, int]) -> list[str]:
+    """A table of each game's mean final training return over its seeds, and how many of them
+    ended at or above :data:`SPLIT`, for each ``columns`` label's row of ``per_game``."""
+    return [
+        "| game | seeds | " + " | ".join(columns) + " |",
+        "|---|---|" + "---|" * len(columns),
+        *(
+            f"| {game} | {g.shape[1]} | "
+            + " | ".join(
+                f"{g[i].mean():.3f} ({int((g[i] >= SPLIT).sum())}/{g.shape[1]})"
+                for i in columns.values()
+            )
+            + " |"
+            for game, g in zip(games, per_game, strict=True)
+        ),
+    ]
+
+
 #: the interim reading's cells (the page's run order: steps (a) and (b))
 INTERIM_METHODS, INTERIM_CONDITIONINGS = ("uaac", "dcrl"), ("scale_layer", "raw_none")
 
@@ -482,7 +500,7 @@ def interim_reading(cells, games) -> str:
     mean = dict(zip(keys, _game_means(per_game), strict=True))
     # the per-game table's columns: each conditioning, UAAC then DCRL
     pairs = [(m, c) for c in INTERIM_CONDITIONINGS for m in INTERIM_METHODS]
-    columns = [keys.index(f"{m}-{c}") for m, c in pairs]
+    columns = {f"{m} `{c}`": keys.index(f"{m}-{c}") for m, c in pairs}
     return "\n".join(
         [
             f"**Interim reading** (decides nothing; the page's run order): {len(games)} games, "
@@ -502,15 +520,7 @@ def interim_reading(cells, games) -> str:
             "Each game: the mean final training return of its seeds, and how many ended at or "
             f"above {SPLIT}:",
             "",
-            "| game | seeds | " + " | ".join(f"{m} `{c}`" for m, c in pairs) + " |",
-            "|---|---|" + "---|" * len(keys),
-            *(
-                f"| {game} | {len(seeds[game])} | " + " | ".join(
-                    f"{g[i].mean():.3f} ({int((g[i] >= SPLIT).sum())}/{g.shape[1]})"
-                    for i in columns
-                ) + " |"
-                for game, g in zip(games, per_game, strict=True)
-            ),
+            *_per_game_lines(games, per_game, columns),
         ]
     )  # fmt: skip
 
@@ -760,17 +770,31 @@ def view_report(out: Path, games=None) -> str:
     if not games:
         return "Not started: the games are part 3's, chosen once the probe is done (part 1)."
     cells = load_cells(out, "pays_view", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
-    keys = [m if v == DEFAULT_VIEW else f"{m}-view{v}" for m in ("dcrl", "uaac") for v in VIEWS]
+
+    def key(m: str, v: int) -> str:
+        return m if v == DEFAULT_VIEW else f"{m}-view{v}"
+
+    keys = [key(m, v) for m in ("dcrl", "uaac") for v in VIEWS]
     seeds = required_seeds(games)
     if lacking := incomplete(cells, seeds, keys):
         return _incomplete_text(lacking)
-    found = along(score_runs(cells, seeds, keys), len(VIEWS))
+    per_game = score_runs(cells, seeds, keys)
+    found = along(per_game, len(VIEWS))
+    columns = {f"{m} {v}x{v}": keys.index(key(m, v)) for v in VIEWS for m in ("dcrl", "uaac")}
     return "\n".join(
         [
+            f"{len(games)} games, seeds {', '.join(map(str, SEEDS))}; each method's mean over "
+            "games with its 95 % interval (games and runs resampled):",
+            "",
             "| view | DCRL | UAAC | DCRL minus UAAC |",
             "|---|---|---|---|",
             *(_level_row(f"{v}x{v}", found, i) for i, v in enumerate(VIEWS)),
             f"| view 3 minus view 7 | | | {_estimate_text(found['first minus last'])} |",
+            "",
+            "Each game: the mean final training return of its seeds, and how many ended at or "
+            f"above {SPLIT}:",
+            "",
+            *_per_game_lines(games, per_game, columns),
         ]
     )
 

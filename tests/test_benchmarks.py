@@ -1401,10 +1401,19 @@ def test_part_4_reads_each_view_from_its_own_cell_and_the_default_at_view_3(tmp_
                         else tmp_path / "pays_view" / game / f"{m}-view{view}"
                     )  # fmt: skip
                     _write_summary(cell, seed, value + 0.01 * seed, 0)
-    rows = pays.view_report(tmp_path, games=games).splitlines()
-    assert rows[2].startswith("| 3x3 | 0.810 ") and "| +0.300 [+0.300, +0.300]" in rows[2]
-    assert rows[4].startswith("| 7x7 |") and "**level**; within" in rows[4]
-    assert rows[5].startswith("| view 3 minus view 7 | | | +0.300") and "**better**" in rows[5]
+    text = pays.view_report(tmp_path, games=games)
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
+    assert (
+        rows["| 3x3"].startswith("| 3x3 | 0.810 ") and "| +0.300 [+0.300, +0.300]" in rows["| 3x3"]
+    )
+    assert "**level**; within" in rows["| 7x7"]
+    assert rows["| view 3 minus view 7"].startswith("| view 3 minus view 7 | | | +0.300")
+    assert "**better**" in rows["| view 3 minus view 7"]
+    # each game's row: DCRL then UAAC at each view, the mean over seeds and the successes
+    assert rows[f"| {games[0]}"] == (
+        f"| {games[0]} | 3 | 0.810 (3/3) | 0.510 (3/3) | 0.610 (3/3) | 0.510 (3/3) "
+        "| 0.510 (3/3) | 0.510 (3/3) |"
+    )
     [run] = suites.runs_of("pays_view", [games[0]], ["dcrl-view5"], [0], 100_000, 3)
     assert run.name == f"pays_view/{games[0]}/dcrl-view5/seed0"
     assert ("agent_view_size", 5) in run.overrides
