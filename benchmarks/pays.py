@@ -718,9 +718,15 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
         if lacking := incomplete(cells, seeds, keys):
             lines += [f"`{dial}`: {_incomplete_text(lacking)}", ""]
             continue
-        found = along(score_runs(cells, seeds, keys), len(levels) + 1)
+        per_game = score_runs(cells, seeds, keys)
+        found = along(per_game, len(levels) + 1)
         panels[dial] = found
         names = ["neutral", *map(str, levels)]
+        columns = {
+            f"{m} {name}": j * len(names) + i
+            for i, name in enumerate(names)
+            for j, m in enumerate(("dcrl", "uaac"))
+        }
         lines += [
             f"**`{dial}`** ({', '.join(games)}):",
             "",
@@ -728,6 +734,11 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
             "|---|---|---|---|",
             *(_level_row(name, found, i) for i, name in enumerate(names)),
             f"| slope per level | | | {_estimate_text(found['slope'])} |",
+            "",
+            f"Each game along `{dial}`: the mean final training return of its seeds, and how "
+            f"many ended at or above {SPLIT}:",
+            "",
+            *_per_game_lines(games, per_game, columns),
             "",
         ]
     if figure is not None and panels:

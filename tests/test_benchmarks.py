@@ -1363,6 +1363,9 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
     assert rows[4].startswith("| 1.0 | 0.800 [0.79") and "| 0.200 [0.19" in rows[4]
     assert "| +0.600 [+0.600, +0.600]" in rows[4]  # paired by seed: the jitter cancels
     assert rows[5].startswith("| slope per level | | | +0.200 [+0.200, +0.200]")
+    # each game's row along the dial: DCRL then UAAC at each level, means and successes
+    assert f"| {games[0]} | 3 | 0.800 (3/3) | 0.800 (3/3) | 0.800 (3/3) | 0.600 (3/3) " in text
+    assert text.count(f"| {games[1]} | 3 | ") == 1  # one dial complete: one row a game
     assert (tmp_path / "dials.png").read_bytes()[:4] == b"\x89PNG"
 
 
