@@ -705,8 +705,9 @@ def _dial_cells(dial: str) -> list[str]:
 
 def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
     """Part 3's generated block: per dial, each method's mean by level, DCRL minus UAAC at each
-    level and its slope over the levels, with verdicts; one figure panel per dial. ``games``:
-    the suite's unless given."""
+    level and its slope over the levels, with verdicts, once the dial's every cell has its
+    game's seeds (0-4 on a game that the dial's cells show split); one figure panel per dial.
+    ``games``: the suite's unless given."""
     suite = SUITES["pays_dials"]
     games = suite.games if games is None else games
     if not games:
@@ -714,7 +715,8 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
     cells = load_cells(out, "pays_dials", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
     lines, panels = [], {}
     for dial, levels in DIAL_LEVELS.items():
-        keys, seeds = _dial_cells(dial), required_seeds(games)
+        keys = _dial_cells(dial)
+        seeds = required_seeds(games, split_games(cells, games, keys))
         if lacking := incomplete(cells, seeds, keys):
             lines += [f"`{dial}`: {_incomplete_text(lacking)}", ""]
             continue
@@ -774,8 +776,9 @@ def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> No
 
 def view_report(out: Path, games=None) -> str:
     """Part 4's view block: DCRL minus UAAC at each of :data:`VIEWS` and the view-3 difference
-    minus the view-7 one, with verdicts (view 3: the default's runs). ``games``: the suite's
-    unless given."""
+    minus the view-7 one, with verdicts (view 3: the default's runs), once every cell has its
+    game's seeds (0-4 on a game that the view cells show split). ``games``: the suite's unless
+    given."""
     suite = SUITES["pays_view"]
     games = suite.games if games is None else games
     if not games:
@@ -786,7 +789,7 @@ def view_report(out: Path, games=None) -> str:
         return m if v == DEFAULT_VIEW else f"{m}-view{v}"
 
     keys = [key(m, v) for m in ("dcrl", "uaac") for v in VIEWS]
-    seeds = required_seeds(games)
+    seeds = required_seeds(games, split_games(cells, games, keys))
     if lacking := incomplete(cells, seeds, keys):
         return _incomplete_text(lacking)
     per_game = score_runs(cells, seeds, keys)

@@ -174,7 +174,7 @@ def test_suite_keeps_each_runs_record_as_it_finishes_not_only_at_the_end(tmp_pat
 def _write_summary(
     cell: Path, seed: int, train: float, evaluate: float, fps: float | None = None
 ) -> None:
-    (cell / f"seed{seed}").mkdir(parents=True)
+    (cell / f"seed{seed}").mkdir(parents=True, exist_ok=True)
     summary = {"train_return": train, "eval_return": evaluate, "config": {"seed": seed}}
     if fps is not None:
         summary["fps"] = fps
@@ -1366,6 +1366,12 @@ def test_part_3_reads_each_dial_from_the_default_up_and_calls_a_growing_margin(t
     # each game's row along the dial: DCRL then UAAC at each level, means and successes
     assert f"| {games[0]} | 3 | 0.800 (3/3) | 0.800 (3/3) | 0.800 (3/3) | 0.600 (3/3) " in text
     assert text.count(f"| {games[1]} | 3 | ") == 1  # one dial complete: one row a game
+    # a run below 0.5 beside runs above it splits the game: the dial then waits for seeds 3-4
+    _write_summary(tmp_path / "pays_dials" / games[0] / "dcrl-noise=1.0", 2, 0.1, 0)
+    text = pays.dial_report(tmp_path, games=games)
+    assert (
+        f"`noise`: Incomplete: 8 cells lack seeds, 16 runs in all (first: {games[0]}/dcrl:" in text
+    )
     assert (tmp_path / "dials.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -1416,6 +1422,12 @@ def test_part_4_reads_each_view_from_its_own_cell_and_the_default_at_view_3(tmp_
     assert rows[f"| {games[0]}"] == (
         f"| {games[0]} | 3 | 0.810 (3/3) | 0.510 (3/3) | 0.610 (3/3) | 0.510 (3/3) "
         "| 0.510 (3/3) | 0.510 (3/3) |"
+    )
+    # a view cell with runs on both sides of 0.5 splits its game: every cell of that game
+    # then needs seeds 3-4 (the common protocol) before the table is drawn
+    _write_summary(tmp_path / "pays_view" / games[1] / "uaac-view7", 1, 0.1, 0)
+    assert pays.view_report(tmp_path, games=games) == (
+        f"Incomplete: 6 cells lack seeds, 12 runs in all (first: {games[1]}/dcrl: seeds 3, 4)."
     )
     [run] = suites.runs_of("pays_view", [games[0]], ["dcrl-view5"], [0], 100_000, 3)
     assert run.name == f"pays_view/{games[0]}/dcrl-view5/seed0"
