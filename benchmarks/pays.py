@@ -266,6 +266,16 @@ def score_runs(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[np.ndarra
     return out
 
 
+def _split_runs(cells, games, keys) -> tuple[list[str], list[str], list[np.ndarray]]:
+    """The games that ``keys``' cells show split, the cells that lack some of their game's
+    seeds (0-4 on a split game: the common protocol), and, once none lacks any, each game's
+    runs (:func:`score_runs`; empty until then)."""
+    split = split_games(cells, games, keys)
+    seeds = required_seeds(games, split)
+    lacking = incomplete(cells, seeds, keys)
+    return split, lacking, [] if lacking else score_runs(cells, seeds, keys)
+
+
 def _missing_runs(lacking: list[str]) -> int:
     """The runs that :func:`incomplete`'s lines lack, in all."""
     return sum(len(line.rsplit(": seeds ", 1)[1].split(", ")) for line in lacking)
@@ -488,14 +498,12 @@ def interim_reading(cells, games) -> str:
     those cells have every seed of their games (0-4 on a game that these cells show split),
     with the verdict rule's intervals. It decides nothing (the page's run order)."""
     keys = [f"{m}-{c}" for m in INTERIM_METHODS for c in INTERIM_CONDITIONINGS]
-    split = split_games(cells, games, keys)
-    seeds = required_seeds(games, split)
-    if lacking := incomplete(cells, seeds, keys):
+    split, lacking, per_game = _split_runs(cells, games, keys)
+    if lacking:
         return (
             f"Interim reading not yet drawn: {len(lacking)} of its cells lack seeds, "
             f"{_missing_runs(lacking)} runs in all."
         )
-    per_game = score_runs(cells, seeds, keys)
     found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
     mean = dict(zip(keys, _game_means(per_game), strict=True))
     # the per-game table's columns: each conditioning, UAAC then DCRL
@@ -537,14 +545,12 @@ def insurance_reading(cells, games) -> str:
     another game (the page's step (c))."""
     conds = list(CONDITIONINGS)
     keys = [f"{m}-{c}" for m in INSURANCE_METHODS for c in conds]
-    split = split_games(cells, games, keys)
-    seeds = required_seeds(games, split)
-    if lacking := incomplete(cells, seeds, keys):
+    split, lacking, per_game = _split_runs(cells, games, keys)
+    if lacking:
         return (
             f"Insurance reading not yet drawn: {len(lacking)} of its cells lack seeds, "
             f"{_missing_runs(lacking)} runs in all."
         )
-    per_game = score_runs(cells, seeds, keys)
     found = conditioning_bootstrap(per_game, list(INSURANCE_METHODS), conds)
     means = _game_means(per_game).reshape(len(INSURANCE_METHODS), -1)
 
@@ -716,11 +722,10 @@ def dial_report(out: Path, figure: Path | None = None, games=None) -> str:
     lines, panels = [], {}
     for dial, levels in DIAL_LEVELS.items():
         keys = _dial_cells(dial)
-        seeds = required_seeds(games, split_games(cells, games, keys))
-        if lacking := incomplete(cells, seeds, keys):
+        _, lacking, per_game = _split_runs(cells, games, keys)
+        if lacking:
             lines += [f"`{dial}`: {_incomplete_text(lacking)}", ""]
             continue
-        per_game = score_runs(cells, seeds, keys)
         found = along(per_game, len(levels) + 1)
         panels[dial] = found
         names = ["neutral", *map(str, levels)]
@@ -789,10 +794,9 @@ def view_report(out: Path, games=None) -> str:
         return m if v == DEFAULT_VIEW else f"{m}-view{v}"
 
     keys = [key(m, v) for m in ("dcrl", "uaac") for v in VIEWS]
-    seeds = required_seeds(games, split_games(cells, games, keys))
-    if lacking := incomplete(cells, seeds, keys):
+    _, lacking, per_game = _split_runs(cells, games, keys)
+    if lacking:
         return _incomplete_text(lacking)
-    per_game = score_runs(cells, seeds, keys)
     found = along(per_game, len(VIEWS))
     columns = {f"{m} {v}x{v}": keys.index(key(m, v)) for v in VIEWS for m in ("dcrl", "uaac")}
     return "\n".join(
