@@ -287,6 +287,13 @@ def _game_means(per_game: list[np.ndarray]) -> np.ndarray:
     return np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)
 
 
+def _not_drawn(reading: str, lacking: list[str]) -> str:
+    return (
+        f"{reading} reading not yet drawn: {len(lacking)} of its cells lack seeds, "
+        f"{_missing_runs(lacking)} runs in all."
+    )
+
+
 def _incomplete_text(lacking: list[str]) -> str:
     return (
         f"Incomplete: {len(lacking)} cells lack seeds, {_missing_runs(lacking)} runs in all "
@@ -500,10 +507,7 @@ def interim_reading(cells, games) -> str:
     keys = [f"{m}-{c}" for m in INTERIM_METHODS for c in INTERIM_CONDITIONINGS]
     split, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
-        return (
-            f"Interim reading not yet drawn: {len(lacking)} of its cells lack seeds, "
-            f"{_missing_runs(lacking)} runs in all."
-        )
+        return _not_drawn("Interim", lacking)
     found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
     mean = dict(zip(keys, _game_means(per_game), strict=True))
     # the per-game table's columns: each conditioning, UAAC then DCRL
@@ -547,10 +551,7 @@ def insurance_reading(cells, games) -> str:
     keys = [f"{m}-{c}" for m in INSURANCE_METHODS for c in conds]
     split, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
-        return (
-            f"Insurance reading not yet drawn: {len(lacking)} of its cells lack seeds, "
-            f"{_missing_runs(lacking)} runs in all."
-        )
+        return _not_drawn("Insurance", lacking)
     found = conditioning_bootstrap(per_game, list(INSURANCE_METHODS), conds)
     means = _game_means(per_game).reshape(len(INSURANCE_METHODS), -1)
 
