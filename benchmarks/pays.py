@@ -12,7 +12,8 @@ on the three tuning games, reported apart): each method's mean under each condit
 them and at its worst, and DCRL minus each baseline under each, over them and worst against
 worst (:func:`conditioning_bootstrap`), and the interim reading of the page's run order
 (:func:`interim_reading`), between the ``<!-- suite:pays_conditioning -->`` markers.
-Nothing here trains: the runs are ``suite.py``'s.
+Nothing here trains: the runs are ``suite.py``'s; ``--todo`` prints the arguments of every
+run the blocks still lack, in the page's run order (:func:`todo`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from suites import (
     PAYS_TIER2,
     SUITES,
     dial_neutral,
+    home,
 )
 
 #: part 1's rule (docs/results/when_dcrl_pays.md): a game is learned when its best run scores
@@ -247,13 +249,21 @@ def incomplete(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[str]:
         >>> incomplete(cells, {"g": (0, 1, 2)}, ["a", "b"])
         ['g/b: seeds 1, 2']
     """
-    out = []
-    for game, wanted in seeds.items():
-        for key in keys:
-            have = {r.seed for r in cells[game, key]}
-            if lacking := [s for s in wanted if s not in have]:
-                out.append(f"{game}/{key}: seeds {', '.join(map(str, lacking))}")
-    return out
+    out = {}
+    for game, key, seed in lacking_runs(cells, seeds, keys):
+        out.setdefault((game, key), []).append(seed)
+    return [f"{g}/{k}: seeds {', '.join(map(str, lacking))}" for (g, k), lacking in out.items()]
+
+
+def lacking_runs(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[tuple[str, str, int]]:
+    """``(game, cell, seed)`` for each run that a cell lacks of its game's seeds, game by
+    game, cell by cell."""
+    return [
+        (game, key, seed)
+        for game, wanted in seeds.items()
+        for key in keys
+        for seed in sorted(set(wanted) - {r.seed for r in cells[game, key]})
+    ]
 
 
 def score_runs(cells, seeds: dict[str, tuple[int, ...]], keys) -> list[np.ndarray]:
@@ -780,6 +790,15 @@ def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> No
     plt.close(fig)
 
 
+def _view_cell(method: str, view: int) -> str:
+    """Part 4's cell of ``method`` at ``view``: the default's run at the default's view."""
+    return method if view == DEFAULT_VIEW else f"{method}-view{view}"
+
+
+def _view_cells() -> list[str]:
+    return [_view_cell(m, v) for m in ("dcrl", "uaac") for v in VIEWS]
+
+
 def view_report(out: Path, games=None) -> str:
     """Part 4's view block: DCRL minus UAAC at each of :data:`VIEWS` and the view-3 difference
     minus the view-7 one, with verdicts (view 3: the default's runs), once every cell has its
@@ -791,15 +810,14 @@ def view_report(out: Path, games=None) -> str:
         return "Not started: the games are part 3's, chosen once the probe is done (part 1)."
     cells = load_cells(out, "pays_view", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
 
-    def key(m: str, v: int) -> str:
-        return m if v == DEFAULT_VIEW else f"{m}-view{v}"
-
-    keys = [key(m, v) for m in ("dcrl", "uaac") for v in VIEWS]
+    keys = _view_cells()
     _, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
         return _incomplete_text(lacking)
     found = along(per_game, len(VIEWS))
-    columns = {f"{m} {v}x{v}": keys.index(key(m, v)) for v in VIEWS for m in ("dcrl", "uaac")}
+    columns = {
+        f"{m} {v}x{v}": keys.index(_view_cell(m, v)) for v in VIEWS for m in ("dcrl", "uaac")
+    }
     return "\n".join(
         [
             f"{len(games)} games, seeds {', '.join(map(str, SEEDS))}; each method's mean over "
@@ -818,8 +836,67 @@ def view_report(out: Path, games=None) -> str:
     )
 
 
+def _runs_in_order(cells, games, keys, split) -> list[tuple[str, str, int]]:
+    """The runs that ``keys``' cells lack on ``games`` (seeds 0-4 on the ``split`` ones),
+    seeds 0-2 everywhere first, then seeds 3-4."""
+    runs = lacking_runs(cells, required_seeds(games, split), keys)
+    return sorted(runs, key=lambda run: (run[2] >= len(SEEDS), run[2], run[0], run[1]))
+
+
+def todo(out: Path) -> list[str]:
+    """``suite.py`` arguments, one run a line, for every run that the page's blocks still lack,
+    in the page's order: part 2's step (c1) (DCRL and UAAC, every conditioning), then (c2)
+    (AAC and the recurrent baseline); part 3 dial by dial; part 4's views. Each part's split
+    games are those its reports use (:func:`split_games` on the same cells)."""
+    lines, listed = [], set()
+
+    def add(suite: str, runs) -> None:
+        for game, key, seed in runs:
+            # a cell shared with another suite (home) is listed once, where it first comes
+            owner = home(suite, key, SUITES[suite].frames, DEFAULT_VIEW, game)
+            if (owner, game, seed) not in listed:
+                listed.add((owner, game, seed))
+                lines.append(f"--suite {suite} --games {game} --methods {key} --seeds {seed}")
+
+    study = SUITES["pays_conditioning"]
+    if study.games[: -len(PAYS_KNOWN)]:
+        methods = list(study.methods)
+        cells = load_cells(
+            out, "pays_conditioning", study.games, methods, study.frames, DEFAULT_VIEW
+        )
+        split = split_games(cells, study.games, methods)
+        first = [f"{m}-{c}" for m in INSURANCE_METHODS for c in CONDITIONINGS]
+        for keys in (first, [k for k in methods if k not in first]):
+            add("pays_conditioning", _runs_in_order(cells, study.games, keys, split))
+    dials = SUITES["pays_dials"]
+    cells = load_cells(
+        out, "pays_dials", dials.games, list(dials.methods), dials.frames, DEFAULT_VIEW
+    )
+    for dial in DIAL_LEVELS:
+        keys = _dial_cells(dial)
+        add(
+            "pays_dials",
+            _runs_in_order(cells, dials.games, keys, split_games(cells, dials.games, keys)),
+        )
+    views = SUITES["pays_view"]
+    cells = load_cells(
+        out, "pays_view", views.games, list(views.methods), views.frames, DEFAULT_VIEW
+    )
+    keys = _view_cells()
+    add(
+        "pays_view", _runs_in_order(cells, views.games, keys, split_games(cells, views.games, keys))
+    )
+    return lines
+
+
 def main() -> None:
-    args = reader_parser(__doc__).parse_args()
+    parser = reader_parser(__doc__)
+    parser.add_argument(
+        "--todo", action="store_true",
+        help="print, one run a line, the suite.py arguments of every run the blocks lack, in "
+        "the page's run order, and write nothing",
+    )  # fmt: skip
+    args = parser.parse_args()
     out = Path(args.out)
     if args.records:
         for name in (
@@ -831,6 +908,9 @@ def main() -> None:
                 Path(args.records), out, name, suite.games, list(suite.methods), suite.frames,
                 DEFAULT_VIEW,
             )  # fmt: skip
+    if args.todo:
+        print("\n".join(todo(out)))
+        return
     table = probe_table(probe_rows(out), probe_rows(out, name="pays_probe_3e5"))
     conditioning = conditioning_report(out)
     figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None

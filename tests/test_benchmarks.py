@@ -1281,6 +1281,34 @@ def test_part_2s_insurance_reading_reads_dcrl_and_uaac_under_every_conditioning(
     )
 
 
+def test_the_todo_lists_each_lacking_run_once_in_the_pages_order(tmp_path):
+    pays, suites = benchmark("pays"), benchmark("suites")
+    games, dials = suites.SUITES["pays_conditioning"].games, suites.SUITES["pays_dials"].games
+    runs = pays.todo(tmp_path)
+    # nothing recorded: part 2's 16 cells x 6 games x 3 seeds; each dial's 3 other levels x 2
+    # methods x 3 games x 3 seeds (its neutral cells are part 2's); the views' two wider views
+    assert len(runs) == 16 * len(games) * 3 + 4 * 3 * 2 * len(dials) * 3 + 2 * 2 * len(dials) * 3
+    assert len(set(runs)) == len(runs)
+    cells = [line.split(" --methods ")[1].split(" ")[0] for line in runs]
+    # step (c1): DCRL and UAAC under every conditioning, then (c2), then the dials, the views
+    step = [1 if c.split("-")[0] in ("dcrl", "uaac") else 2 for c in cells[: 16 * len(games) * 3]]
+    assert step == sorted(step) and step.count(1) == 8 * len(games) * 3
+    assert cells[16 * len(games) * 3].startswith("dcrl-noise=") and cells[-1].endswith("view7")
+    assert runs[0].endswith("--seeds 0") and runs[0].startswith("--suite pays_conditioning ")
+    # a run that exists is not listed; one on both sides of 0.5 splits its game: seeds 3-4
+    for seed, value in enumerate((0.9, 0.1, 0.9)):
+        _write_summary(tmp_path / "pays_view" / dials[0] / "dcrl-view5", seed, value, 0)
+    after = pays.todo(tmp_path)
+    view_runs = [line for line in after if line.startswith("--suite pays_view")]
+    assert f"--suite pays_view --games {dials[0]} --methods dcrl-view5 --seeds 0" not in after
+    assert f"--suite pays_view --games {dials[0]} --methods dcrl-view5 --seeds 3" in after
+    # the split game's six view cells get seeds 3-4, the two 3x3 ones (the probe's cells)
+    # too: part 2 lists their seeds 0-2 only, as its cells split no game
+    assert len(view_runs) == 2 * 2 * len(dials) * 3 - 3 + 6 * 2
+    assert f"--suite pays_view --games {dials[0]} --methods dcrl --seeds 4" in view_runs
+    assert f"--suite pays_view --games {dials[0]} --methods dcrl --seeds 0" not in view_runs
+
+
 def test_part_2s_bootstrap_rechooses_each_methods_worst_conditioning_on_every_resample():
     pays = benchmark("pays")
     # one game, two seeds: a resample draws each seed index from {0, 1}, the same for every
