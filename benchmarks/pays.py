@@ -820,8 +820,10 @@ def view_report(out: Path, games=None) -> str:
     }
     return "\n".join(
         [
-            f"{len(games)} games, seeds {', '.join(map(str, SEEDS))}; each method's mean over "
-            "games with its 95 % interval (games and runs resampled):",
+            f"{len(games)} games, "
+            + " or ".join(map(str, sorted({g.shape[1] for g in per_game})))
+            + " seeds a game (5 on a split one); each method's mean over games with its 95 % "
+            "interval (games and runs resampled):",
             "",
             "| view | DCRL | UAAC | DCRL minus UAAC |",
             "|---|---|---|---|",
