@@ -407,6 +407,30 @@ def _estimate_text(estimates: list[Estimate], verdict: bool = True) -> str:
     )
 
 
+def _better(found: dict[str, list[Estimate]], key: str) -> bool:
+    """Whether ``found[key]``'s verdict is "better" under every bootstrap seed."""
+    return stable_verdict(_across(found[key]), 0.0) == "better"
+
+
+def _insurance_sentence(found: dict[str, list[Estimate]]) -> str:
+    """The insurance hypothesis's verdict: worst against worst and ``raw_none``, both against
+    UAAC, "better" (the page's rule)."""
+    holds = _better(found, "uaac worst") and _better(found, "uaac raw_none")
+    return (
+        f"The insurance hypothesis **{'holds' if holds else 'does not hold'}** on these games "
+        "(worst against worst and `raw_none`, both against UAAC, must be better)."
+    )
+
+
+def _method_row(method: str, means: np.ndarray, conds: list[str]) -> str:
+    """A method's row: its mean under each conditioning, over them, and at its worst."""
+    worst = int(np.argmin(means))
+    return (
+        f"| {method} | " + " | ".join(f"{v:.3f}" for v in means)
+        + f" | {means.mean():.3f} | {means[worst]:.3f} (`{conds[worst]}`) |"
+    )  # fmt: skip
+
+
 def conditioning_tables(cells, games, verdicts: bool = True, split=()) -> str:
     """Part 2's tables on ``games``: the means, then the differences (with verdicts unless
     ``verdicts`` is off, for the tuning games, which take part in none). Drawn only once every
@@ -426,12 +450,7 @@ def conditioning_tables(cells, games, verdicts: bool = True, split=()) -> str:
         "| method | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
         "|---" * (len(conds) + 3) + "|",
     ]
-    for i, m in enumerate(PAYS_METHODS):
-        worst = int(np.argmin(means[i]))
-        lines.append(
-            f"| {m} | " + " | ".join(f"{v:.3f}" for v in means[i])
-            + f" | {means[i].mean():.3f} | {means[i][worst]:.3f} (`{conds[worst]}`) |"
-        )  # fmt: skip
+    lines += [_method_row(m, row, conds) for m, row in zip(PAYS_METHODS, means, strict=True)]
     found = conditioning_bootstrap(per_game, PAYS_METHODS, conds)
     lines += [
         "",
@@ -449,17 +468,16 @@ def conditioning_tables(cells, games, verdicts: bool = True, split=()) -> str:
         texts = [_estimate_text(found[f"{b} {c}"], verdicts) for c in [*conds, "mean", "worst"]]
         lines.append(f"| {b} | " + " | ".join(texts) + " |")
     if verdicts:
-
-        def better(key: str) -> bool:
-            return stable_verdict(_across(found[key]), 0.0) == "better"
-
-        insurance = better("uaac worst") and better("uaac raw_none")
-        pays = [f"against {b} under `{c}`" for b in BASELINES for c in conds if better(f"{b} {c}")]
+        pays = [
+            f"against {b} under `{c}`"
+            for b in BASELINES
+            for c in conds
+            if _better(found, f"{b} {c}")
+        ]
         lines += [
             "",
-            f"The insurance hypothesis **{'holds' if insurance else 'does not hold'}** on these "
-            "games (worst against worst and `raw_none`, both against UAAC, must be better). "
-            "DCRL pays "
+            _insurance_sentence(found)
+            + " DCRL pays "
             + ("; ".join(pays) if pays else "under no conditioning against any baseline")
             + ".",
         ]
@@ -551,6 +569,10 @@ def interim_reading(cells, games) -> str:
 INSURANCE_METHODS = ("uaac", "dcrl")
 
 
+def _insurance_cells() -> list[str]:
+    return [f"{m}-{c}" for m in INSURANCE_METHODS for c in CONDITIONINGS]
+
+
 def insurance_reading(cells, games) -> str:
     """Part 2's insurance reading: DCRL minus UAAC under each conditioning, averaged over them,
     and each at its own worst, once DCRL's and UAAC's cells have every seed of their games
@@ -558,17 +580,12 @@ def insurance_reading(cells, games) -> str:
     insurance hypothesis's verdict. Final unless AAC's or the recurrent baseline's runs split
     another game (the page's step (c))."""
     conds = list(CONDITIONINGS)
-    keys = [f"{m}-{c}" for m in INSURANCE_METHODS for c in conds]
+    keys = _insurance_cells()
     split, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
         return _not_drawn("Insurance", lacking)
     found = conditioning_bootstrap(per_game, list(INSURANCE_METHODS), conds)
     means = _game_means(per_game).reshape(len(INSURANCE_METHODS), -1)
-
-    def better(key: str) -> bool:
-        return stable_verdict(_across(found[key]), 0.0) == "better"
-
-    holds = better("uaac worst") and better("uaac raw_none")
     return "\n".join(
         [
             "**Insurance reading** (DCRL's and UAAC's cells; final unless step (c2) splits "
@@ -577,17 +594,12 @@ def insurance_reading(cells, games) -> str:
             "",
             "| | " + " | ".join(f"`{c}`" for c in conds) + " | mean | worst |",
             "|---" * (len(conds) + 3) + "|",
-            *(
-                f"| {m} | " + " | ".join(f"{v:.3f}" for v in row)
-                + f" | {row.mean():.3f} | {row.min():.3f} (`{conds[int(np.argmin(row))]}`) |"
-                for m, row in zip(INSURANCE_METHODS, means, strict=True)
-            ),
+            *(_method_row(m, row, conds) for m, row in zip(INSURANCE_METHODS, means, strict=True)),
             "| DCRL minus UAAC | "
             + " | ".join(_estimate_text(found[f"uaac {c}"]) for c in [*conds, "mean", "worst"])
             + " |",
             "",
-            f"The insurance hypothesis **{'holds' if holds else 'does not hold'}** on these games "
-            "(worst against worst and `raw_none`, both against UAAC, must be better).",
+            _insurance_sentence(found),
         ]
     )  # fmt: skip
 
@@ -809,7 +821,6 @@ def view_report(out: Path, games=None) -> str:
     if not games:
         return "Not started: the games are part 3's, chosen once the probe is done (part 1)."
     cells = load_cells(out, "pays_view", games, list(suite.methods), suite.frames, DEFAULT_VIEW)
-
     keys = _view_cells()
     _, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
@@ -862,14 +873,18 @@ def todo(out: Path) -> list[str]:
 
     study = SUITES["pays_conditioning"]
     if study.games[: -len(PAYS_KNOWN)]:
-        methods = list(study.methods)
-        cells = load_cells(
-            out, "pays_conditioning", study.games, methods, study.frames, DEFAULT_VIEW
-        )
-        split = split_games(cells, study.games, methods)
-        first = [f"{m}-{c}" for m in INSURANCE_METHODS for c in CONDITIONINGS]
+        # part 2's split games as conditioning_report finds them: the 1e5 and tier-2 games'
+        # cells together
+        methods, parts = list(study.methods), ("pays_conditioning", "pays_conditioning_3e5")
+        cells = {}
+        for name in parts:
+            s = SUITES[name]
+            cells |= load_cells(out, name, s.games, methods, s.frames, DEFAULT_VIEW)
+        split = split_games(cells, [g for name in parts for g in SUITES[name].games], methods)
+        first = _insurance_cells()
         for keys in (first, [k for k in methods if k not in first]):
-            add("pays_conditioning", _runs_in_order(cells, study.games, keys, split))
+            for name in parts:
+                add(name, _runs_in_order(cells, SUITES[name].games, keys, split))
     dials = SUITES["pays_dials"]
     cells = load_cells(
         out, "pays_dials", dials.games, list(dials.methods), dials.frames, DEFAULT_VIEW
