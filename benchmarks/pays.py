@@ -12,7 +12,10 @@ on the three tuning games, reported apart): each method's mean under each condit
 them and at its worst, and DCRL minus each baseline under each, over them and worst against
 worst (:func:`conditioning_bootstrap`), and the interim reading of the page's run order
 (:func:`interim_reading`), between the ``<!-- suite:pays_conditioning -->`` markers.
-Nothing here trains: the runs are ``suite.py``'s; ``--todo`` prints the arguments of every
+Part 3 reads ``pays_dials`` (:func:`dial_report`) and, beside it, the one-change run on
+DistShift1 (:func:`one_change_reading`, between the ``<!-- suite:pays_one_change -->``
+markers); part 4 ``pays_view`` (:func:`view_report`). Nothing here trains: the runs are
+``suite.py``'s; ``--todo`` prints the arguments of every
 run the blocks still lack, in the page's run order (:func:`todo`).
 """
 
@@ -802,6 +805,98 @@ def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> No
     plt.close(fig)
 
 
+#: the one-change run on DistShift1 beside part 3 (the page's Part 3 rules, "One change on
+#: DistShift1"): the scale dial at 10 under ``scale_none``, against part 2's cells there
+ONE_CHANGE_GAME, ONE_CHANGE_LEVEL = "MiniGrid-DistShift1-v0", 10
+
+
+def _one_change_keys(method: str) -> list[str]:
+    """``method``'s cells of the DistShift1 one-change reading: ``scale_none`` (part 2's, the
+    dial's neutral level), ``raw_none`` (part 2's) and the scale dial at
+    :data:`ONE_CHANGE_LEVEL`."""
+    return [f"{method}-scale_none", f"{method}-raw_none", f"{method}-scale={ONE_CHANGE_LEVEL}"]
+
+
+def one_change_cells(out: Path) -> dict:
+    """The DistShift1 one-change reading's runs: part 2's ``scale_none`` and ``raw_none`` cells
+    (``pays_conditioning``) and the scale-10 ones (``pays_dials``)."""
+    frames, game = SUITES["pays_dials"].frames, [ONE_CHANGE_GAME]
+    part2 = [k for m in INSURANCE_METHODS for k in _one_change_keys(m)[:2]]
+    scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
+    return load_cells(out, "pays_conditioning", game, part2, frames, DEFAULT_VIEW) | load_cells(
+        out, "pays_dials", game, scaled, frames, DEFAULT_VIEW
+    )
+
+
+def one_change_reading(cells) -> str:
+    """The DistShift1 one-change reading: per method, the scale-10 cell minus ``scale_none``'s
+    (the state's scale alone) and ``raw_none``'s minus ``scale_none``'s (raw codes on both
+    inputs), each with its interval over runs (one game; seeds paired, as every reading here
+    pairs them) and its verdict under bootstrap seeds 0-4, and the success rates; then the
+    page's rule: the state's scale alone **hurts** a method when its scale-10 difference is
+    "worse", and **carries raw codes' fall** when, besides, its scale-10 successes are at most
+    its ``raw_none`` ones plus one. ``cells`` maps ``(game, cell)`` to runs; drawn once every
+    cell has seeds 0-4.
+
+    Examples:
+        >>> from types import SimpleNamespace as Run
+        >>> cell = lambda *v: [Run(seed=s, summary={"train_return": x}) for s, x in enumerate(v)]
+        >>> one_change_reading({(ONE_CHANGE_GAME, "dcrl-scale_none"): cell(0.9, 0.9)})
+        'One-change reading not yet drawn: 6 of its cells lack seeds, 28 runs in all.'
+    """
+    keys = [k for m in INSURANCE_METHODS for k in _one_change_keys(m)]
+    game = ONE_CHANGE_GAME
+    cells = {k: v for k, v in cells.items() if k[0] == game}
+    cells |= {(game, k): [] for k in keys if (game, k) not in cells}
+    seeds = {game: SPLIT_SEEDS}
+    lacking = incomplete(cells, seeds, keys)
+    if lacking:
+        return _not_drawn("One-change", lacking)
+    [runs] = score_runs(cells, seeds, keys)
+
+    def statistics(means: np.ndarray) -> dict[str, np.ndarray]:
+        out = {}
+        for i, m in enumerate(INSURANCE_METHODS):
+            neutral, raw, scaled = (means[..., 3 * i + j] for j in range(3))
+            out[f"{m} scale"], out[f"{m} raw"] = scaled - neutral, raw - neutral
+        return out
+
+    found = _bootstrapped([runs], statistics)
+    wins = {k: int((row >= SPLIT).sum()) for k, row in zip(keys, runs, strict=True)}
+    mean = dict(zip(keys, runs.mean(axis=1), strict=True))
+    n = len(SPLIT_SEEDS)
+
+    def text(estimates: list[Estimate]) -> str:
+        across = _across(estimates)
+        return f"{across[0].text()} **{stable_verdict(across, 0.0)}**"
+
+    lines = [
+        f"**One change on {game}** (the state multiplied by {ONE_CHANGE_LEVEL} under "
+        f"`scale_none`; seeds 0-4; intervals resample the runs, seeds paired):",
+        "",
+        "| method | `scale_none` | `raw_none` | scale "
+        f"{ONE_CHANGE_LEVEL} | scale {ONE_CHANGE_LEVEL} minus `scale_none` "
+        "| `raw_none` minus `scale_none` |",
+        "|---|---|---|---|---|---|",
+    ]
+    verdicts = []
+    for m in INSURANCE_METHODS:
+        neutral, raw, scaled = _one_change_keys(m)
+        lines.append(
+            f"| {m} | "
+            + " | ".join(f"{mean[k]:.3f} ({wins[k]}/{n})" for k in (neutral, raw, scaled))
+            + f" | {text(found[f'{m} scale'])} | {text(found[f'{m} raw'])} |"
+        )
+        hurts = stable_verdict(_across(found[f"{m} scale"]), 0.0) == "worse"
+        carries = hurts and wins[scaled] <= wins[raw] + 1
+        verdicts.append(
+            f"{m.upper()}: the state's scale alone "
+            + ("**carries raw codes' fall**" if carries else "**hurts**" if hurts else
+               "**is not shown to hurt**")
+        )  # fmt: skip
+    return "\n".join([*lines, "", "; ".join(verdicts) + " (the page's rule)."])
+
+
 def _view_cell(method: str, view: int) -> str:
     """Part 4's cell of ``method`` at ``view``: the default's run at the default's view."""
     return method if view == DEFAULT_VIEW else f"{method}-view{view}"
@@ -925,6 +1020,11 @@ def main() -> None:
                 Path(args.records), out, name, suite.games, list(suite.methods), suite.frames,
                 DEFAULT_VIEW,
             )  # fmt: skip
+        scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
+        restore(
+            Path(args.records), out, "pays_dials", [ONE_CHANGE_GAME], scaled,
+            SUITES["pays_dials"].frames, DEFAULT_VIEW,
+        )  # fmt: skip
     if args.todo:
         print("\n".join(todo(out)))
         return
@@ -932,11 +1032,13 @@ def main() -> None:
     conditioning = conditioning_report(out)
     figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None
     dials, views = dial_report(out, figure), view_report(out)
-    print(table, conditioning, dials, views, sep="\n\n")
+    one_change = one_change_reading(one_change_cells(out))
+    print(table, conditioning, dials, one_change, views, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "pays_probe", table)
         write_block(Path(args.doc), "pays_conditioning", conditioning)
         write_block(Path(args.doc), "pays_dials", dials)
+        write_block(Path(args.doc), "pays_one_change", one_change)
         write_block(Path(args.doc), "pays_view", views)
 
 

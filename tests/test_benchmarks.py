@@ -1529,3 +1529,45 @@ def test_a_tiger_run_is_measured_from_its_checkpoint(tmp_path):
     figures = tiger.measure_run(run)
     assert 0.0 <= figures["spread"] <= 1.0 and 1.0 <= figures["steps"] <= 8.0
     assert set(figures["snr"]) == {"oracle", "dual", "standard"}
+
+
+def test_the_distshift1_one_change_reading_splits_hurting_from_carrying_raw_codes_fall():
+    pays = benchmark("pays")
+    from types import SimpleNamespace as Run
+
+    def cell(*values):
+        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
+
+    game = pays.ONE_CHANGE_GAME
+    # DCRL: 0.9 under scale_none, 0 under raw_none and at scale 10 (every seed): the scale
+    # alone takes all of it, -0.9 on every resample. UAAC: 0.6 in all three cells.
+    cells = {
+        (game, "dcrl-scale_none"): cell(*[0.9] * 5),
+        (game, "dcrl-raw_none"): cell(*[0.0] * 5),
+        (game, "dcrl-scale=10"): cell(*[0.0] * 5),
+        (game, "uaac-scale_none"): cell(*[0.6] * 5),
+        (game, "uaac-raw_none"): cell(*[0.6] * 5),
+        (game, "uaac-scale=10"): cell(*[0.6] * 5),
+        ("another game", "dcrl-scale=10"): cell(0.5),  # not read
+    }
+    text = pays.one_change_reading(cells)
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
+    assert rows["| dcrl"] == (
+        "| dcrl | 0.900 (5/5) | 0.000 (0/5) | 0.000 (0/5) | -0.900 [-0.900, -0.900] **worse** "
+        "| -0.900 [-0.900, -0.900] **worse** |"
+    )
+    assert "| +0.000 [+0.000, +0.000] **level** |" in rows["| uaac"]
+    assert "DCRL: the state's scale alone **carries raw codes' fall**" in text
+    assert "UAAC: the state's scale alone **is not shown to hurt**" in text
+    # two of five seeds still learn at scale 10 (0.6), none under raw_none: the scale hurts
+    # (each seed's difference is -0.7 or -0.3, so every resample is below 0) but carries
+    # less than raw codes' fall (2 successes > 0 + 1)
+    cells[game, "dcrl-scale=10"] = cell(0.2, 0.2, 0.2, 0.6, 0.6)
+    text = pays.one_change_reading(cells)
+    assert "| 0.360 (2/5) | -0.540 [-0." in text
+    assert "DCRL: the state's scale alone **hurts**" in text
+    # a cell short of seed 4: not drawn
+    cells[game, "uaac-raw_none"] = cell(*[0.6] * 4)
+    assert pays.one_change_reading(cells) == (
+        "One-change reading not yet drawn: 1 of its cells lack seeds, 1 runs in all."
+    )
