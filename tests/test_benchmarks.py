@@ -1550,6 +1550,13 @@ def test_the_distshift1_one_change_reading_splits_hurting_from_carrying_raw_code
         (game, "uaac-scale=10"): cell(*[0.6] * 5),
         ("another game", "dcrl-scale=10"): cell(0.5),  # not read
     }
+    # the one change: each scale-10 run's config is its part-2 scale_none run's but the dial
+    for m in ("dcrl", "uaac"):
+        _, scaled = _a2c_run("pays_dials", game, f"{m}-scale=10", 3)
+        run, neutral = _a2c_run("pays_conditioning", game, f"{m}-scale_none", 3)
+        assert run.name == f"pays_conditioning/{game}/{m}-scale_none/seed3"
+        differ = {k for k in scaled if scaled[k] != neutral[k]} - {"log_dir"}
+        assert differ == {"state_dial"} and scaled["state_dial"] == "scale=10", differ
     text = pays.one_change_reading(cells)
     rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
     assert rows["| dcrl"] == (
