@@ -568,6 +568,24 @@ SUITES = {
     ),
     # issue 40 part 3: DCRL and UAAC along each dial of the state's quality
     "pays_dials": Suite(a2c_defaults, 100_000, PAYS_DIAL_GAMES, image_only(dial_methods())),
+    # issue 40, beside part 3: the second one change on DistShift1, DCRL at beta 0.8 (the
+    # paper's largest) with the state scaled by 10 under scale_none (against pays_dials's
+    # dcrl-scale=10, beta 1/2)
+    "pays_beta": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DistShift1-v0"],
+        image_only(
+            {
+                "dcrl_beta4-5-scale=10": {
+                    "algo": "dcrl",
+                    "beta": BETAS["beta4-5"],
+                    "state_dial": "scale=10",
+                    **CONDITIONINGS["scale_none"],
+                }
+            }
+        ),
+    ),
     # issue 40 part 4: the same games at the views 5 and 7 (a cell's own agent_view_size, so
     # each view has its own directory); view 3 is the default's run
     "pays_view": Suite(
