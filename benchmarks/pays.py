@@ -897,6 +897,56 @@ def one_change_reading(cells) -> str:
     return "\n".join([*lines, "", "; ".join(verdicts) + " (the page's rule)."])
 
 
+#: the second one change on DistShift1: DCRL at beta 0.8 in place of 1/2, at scale 10
+BETA_CELL = f"dcrl_beta4-5-scale={ONE_CHANGE_LEVEL}"
+
+
+def beta_cells(out: Path) -> dict:
+    """The second one change's runs: DCRL at scale 10 with beta 1/2 (``pays_dials``) and at
+    beta 0.8 (``pays_beta``), on DistShift1."""
+    frames, game, half = SUITES["pays_beta"].frames, [ONE_CHANGE_GAME], _one_change_keys("dcrl")[2]
+    cells = load_cells(out, "pays_dials", game, [half], frames, DEFAULT_VIEW)
+    return cells | load_cells(out, "pays_beta", game, [BETA_CELL], frames, DEFAULT_VIEW)
+
+
+def beta_reading(cells) -> str:
+    """The second one change's reading: DCRL at beta 0.8 minus DCRL at beta 1/2, both with
+    the state scaled by 10 on DistShift1, its interval over runs (seeds paired) and verdict
+    under bootstrap seeds 0-4, and the success rates; **a larger beta insures here** when the
+    difference is "better" (the page's rule). Drawn once both cells have seeds 0-4.
+
+    Examples:
+        >>> beta_reading({})
+        'Beta reading not yet drawn: 2 of its cells lack seeds, 10 runs in all.'
+    """
+    keys = [_one_change_keys("dcrl")[2], BETA_CELL]
+    game = ONE_CHANGE_GAME
+    cells = {(game, k): cells.get((game, k), []) for k in keys}
+    seeds = {game: SPLIT_SEEDS}
+    lacking = incomplete(cells, seeds, keys)
+    if lacking:
+        return _not_drawn("Beta", lacking)
+    [runs] = score_runs(cells, seeds, keys)
+    found = _bootstrapped([runs], lambda means: {"beta": means[..., 1] - means[..., 0]})
+    across = _across(found["beta"])
+    verdict = stable_verdict(across, 0.0)
+    n = len(SPLIT_SEEDS)
+    called = "**insures here**" if verdict == "better" else "**is not shown to insure here**"
+    half, more = (f"{row.mean():.3f} ({int((row >= SPLIT).sum())}/{n})" for row in runs)
+    return "\n".join(
+        [
+            f"**A larger `beta` on {game}** (DCRL, the state multiplied by {ONE_CHANGE_LEVEL} "
+            "under `scale_none`; seeds 0-4; the interval resamples the runs, seeds paired):",
+            "",
+            "| `beta` 1/2 | `beta` 0.8 | 0.8 minus 1/2 |",
+            "|---|---|---|",
+            f"| {half} | {more} | {across[0].text()} **{verdict}** |",
+            "",
+            f"A larger `beta` {called} (the page's rule).",
+        ]
+    )
+
+
 def _view_cell(method: str, view: int) -> str:
     """Part 4's cell of ``method`` at ``view``: the default's run at the default's view."""
     return method if view == DEFAULT_VIEW else f"{method}-view{view}"
@@ -954,7 +1004,8 @@ def _runs_in_order(cells, games, keys, split) -> list[tuple[str, str, int]]:
 def todo(out: Path) -> list[str]:
     """``suite.py`` arguments, one run a line, for every run that the page's blocks still lack,
     in the page's order: part 2's step (c1) (DCRL and UAAC, every conditioning), then (c2)
-    (AAC and the recurrent baseline); part 3 dial by dial; part 4's views. Each part's split
+    (AAC and the recurrent baseline); part 3 dial by dial; part 4's views; the two one
+    changes on DistShift1. Each part's split
     games are those its reports use (:func:`split_games` on the same cells)."""
     lines, listed = [], set()
 
@@ -998,6 +1049,11 @@ def todo(out: Path) -> list[str]:
     add(
         "pays_view", _runs_in_order(cells, views.games, keys, split_games(cells, views.games, keys))
     )
+    # the two one changes on DistShift1 beside part 3, seeds 0-4
+    seeds = {ONE_CHANGE_GAME: SPLIT_SEEDS}
+    scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
+    add("pays_dials", lacking_runs(one_change_cells(out), seeds, scaled))
+    add("pays_beta", lacking_runs(beta_cells(out), seeds, [BETA_CELL]))
     return lines
 
 
@@ -1021,10 +1077,11 @@ def main() -> None:
                 DEFAULT_VIEW,
             )  # fmt: skip
         scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
-        restore(
-            Path(args.records), out, "pays_dials", [ONE_CHANGE_GAME], scaled,
-            SUITES["pays_dials"].frames, DEFAULT_VIEW,
-        )  # fmt: skip
+        for name, keys in (("pays_dials", scaled), ("pays_beta", [BETA_CELL])):
+            restore(
+                Path(args.records), out, name, [ONE_CHANGE_GAME], keys, SUITES[name].frames,
+                DEFAULT_VIEW,
+            )  # fmt: skip
     if args.todo:
         print("\n".join(todo(out)))
         return
@@ -1032,7 +1089,7 @@ def main() -> None:
     conditioning = conditioning_report(out)
     figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None
     dials, views = dial_report(out, figure), view_report(out)
-    one_change = one_change_reading(one_change_cells(out))
+    one_change = one_change_reading(one_change_cells(out)) + "\n\n" + beta_reading(beta_cells(out))
     print(table, conditioning, dials, one_change, views, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "pays_probe", table)

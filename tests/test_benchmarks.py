@@ -1286,7 +1286,14 @@ def test_the_todo_lists_each_lacking_run_once_in_the_pages_order(tmp_path):
     games, dials = suites.SUITES["pays_conditioning"].games, suites.SUITES["pays_dials"].games
     runs = pays.todo(tmp_path)
     # nothing recorded: part 2's 16 cells x 6 games x 3 seeds; each dial's 3 other levels x 2
-    # methods x 3 games x 3 seeds (its neutral cells are part 2's); the views' two wider views
+    # methods x 3 games x 3 seeds (its neutral cells are part 2's); the views' two wider views;
+    # then the one changes on DistShift1, seeds 0-4: two scale-10 cells and one at beta 0.8
+    ones = [f"--suite pays_dials --games {pays.ONE_CHANGE_GAME} --methods {m}-scale=10 --seeds {s}"
+            for m in ("uaac", "dcrl") for s in range(5)]  # fmt: skip
+    ones += [f"--suite pays_beta --games {pays.ONE_CHANGE_GAME} --methods {pays.BETA_CELL} "
+             f"--seeds {s}" for s in range(5)]  # fmt: skip
+    assert runs[-15:] == ones
+    runs = runs[:-15]
     assert len(runs) == 16 * len(games) * 3 + 4 * 3 * 2 * len(dials) * 3 + 2 * 2 * len(dials) * 3
     assert len(set(runs)) == len(runs)
     cells = [line.split(" --methods ")[1].split(" ")[0] for line in runs]
@@ -1298,7 +1305,7 @@ def test_the_todo_lists_each_lacking_run_once_in_the_pages_order(tmp_path):
     # a run that exists is not listed; one on both sides of 0.5 splits its game: seeds 3-4
     for seed, value in enumerate((0.9, 0.1, 0.9)):
         _write_summary(tmp_path / "pays_view" / dials[0] / "dcrl-view5", seed, value, 0)
-    after = pays.todo(tmp_path)
+    after = pays.todo(tmp_path)[:-15]
     view_runs = [line for line in after if line.startswith("--suite pays_view")]
     assert f"--suite pays_view --games {dials[0]} --methods dcrl-view5 --seeds 0" not in after
     assert f"--suite pays_view --games {dials[0]} --methods dcrl-view5 --seeds 3" in after
@@ -1578,3 +1585,24 @@ def test_the_distshift1_one_change_reading_splits_hurting_from_carrying_raw_code
     assert pays.one_change_reading(cells) == (
         "One-change reading not yet drawn: 1 of its cells lack seeds, 1 runs in all."
     )
+
+
+def test_the_beta_one_change_reads_dcrl_at_beta_0_8_against_beta_one_half_at_scale_10():
+    pays = benchmark("pays")
+    from types import SimpleNamespace as Run
+
+    def cell(*values):
+        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
+
+    game, half = pays.ONE_CHANGE_GAME, "dcrl-scale=10"
+    # beta 1/2 learns on seed 4 only, beta 0.8 on every seed: the paired differences are
+    # 0.9 x 4 and 0; a resample of five seeds draws k of the four 0.9s with P(k <= 1) = 0.007
+    # and P(k <= 2) = 0.058, so the 2.5 % quantile is 2 x 0.9 / 5 = 0.36; the top, 0.9
+    cells = {(game, half): cell(0, 0, 0, 0, 0.9), (game, pays.BETA_CELL): cell(*[0.9] * 5)}
+    text = pays.beta_reading(cells)
+    assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
+    assert "A larger `beta` **insures here**" in text
+    cells[game, pays.BETA_CELL] = cell(0, 0, 0, 0, 0.9)
+    assert "**is not shown to insure here**" in pays.beta_reading(cells)
+    [run] = benchmark("suites").runs_of("pays_beta", [game], [pays.BETA_CELL], [0], 100_000, 3)
+    assert ("beta", 0.8) in run.overrides and ("state_dial", "scale=10") in run.overrides
