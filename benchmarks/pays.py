@@ -786,7 +786,8 @@ def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3), dpi=100, squeeze=False)
+    width = max(4.0, 3.2 * len(panels))
+    fig, axes = plt.subplots(1, len(panels), figsize=(width, 3.2), dpi=100, squeeze=False)
     for ax, (dial, found) in zip(axes[0], panels.items(), strict=True):
         names = ["neutral", *map(str, DIAL_LEVELS[dial])]
         for method, color in (("dcrl", "tab:blue"), ("uaac", "tab:orange")):
@@ -798,7 +799,7 @@ def _dial_figure(panels: dict[str, dict[str, list[Estimate]]], path: Path) -> No
         ax.set_title(dial, fontsize=9)
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("final training return (95 %, games and runs)")
+    axes[0][0].set_ylabel("final training return\n(95 %, games and runs)", fontsize=9)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
