@@ -12,10 +12,10 @@ on the three tuning games, reported apart): each method's mean under each condit
 them and at its worst, and DCRL minus each baseline under each, over them and worst against
 worst (:func:`conditioning_bootstrap`), and the interim reading of the page's run order
 (:func:`interim_reading`), between the ``<!-- suite:pays_conditioning -->`` markers.
-Part 3 reads ``pays_dials`` (:func:`dial_report`) and, beside it, the one-change run on
-DistShift1 (:func:`one_change_reading`, between the ``<!-- suite:pays_one_change -->``
-markers); part 4 ``pays_view`` (:func:`view_report`). Nothing here trains: the runs are
-``suite.py``'s; ``--todo`` prints the arguments of every
+Part 3 reads ``pays_dials`` (:func:`dial_report`) and, beside it, the two one-change runs on
+DistShift1 (:func:`one_change_reading`, :func:`beta_reading`, between the
+``<!-- suite:pays_one_change -->`` markers); part 4 ``pays_view`` (:func:`view_report`).
+Nothing here trains: the runs are ``suite.py``'s; ``--todo`` prints the arguments of every
 run the blocks still lack, in the page's run order (:func:`todo`).
 """
 
