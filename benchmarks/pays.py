@@ -509,6 +509,11 @@ def success_table(cells, games) -> str:
     return "\n".join(lines)
 
 
+def _mean_and_successes(runs: np.ndarray) -> str:
+    """``"0.600 (3/5)"``: the mean of ``runs`` and how many ended at or above :data:`SPLIT`."""
+    return f"{runs.mean():.3f} ({int((runs >= SPLIT).sum())}/{len(runs)})"
+
+
 def _per_game_lines(games, per_game: list[np.ndarray], columns: dict[str, int]) -> list[str]:
     """A table of each game's mean final training return over its seeds, and how many of them
     ended at or above :data:`SPLIT`, for each ``columns`` label's row of ``per_game``."""
@@ -517,10 +522,7 @@ def _per_game_lines(games, per_game: list[np.ndarray], columns: dict[str, int]) 
         "|---|---|" + "---|" * len(columns),
         *(
             f"| {game} | {g.shape[1]} | "
-            + " | ".join(
-                f"{g[i].mean():.3f} ({int((g[i] >= SPLIT).sum())}/{g.shape[1]})"
-                for i in columns.values()
-            )
+            + " | ".join(_mean_and_successes(g[i]) for i in columns.values())
             + " |"
             for game, g in zip(games, per_game, strict=True)
         ),
@@ -818,6 +820,25 @@ def _one_change_keys(method: str) -> list[str]:
     return [f"{method}-scale_none", f"{method}-raw_none", f"{method}-scale={ONE_CHANGE_LEVEL}"]
 
 
+def _one_game_runs(cells, reading: str, keys: list[str]) -> tuple[str, np.ndarray | None]:
+    """The runs of ``keys``' cells on :data:`ONE_CHANGE_GAME` at seeds 0-4 (``(cells, seeds)``
+    as :func:`score_runs` gives them), or, while some cell lacks a seed, the sentence saying
+    that ``reading`` is not yet drawn (and ``None``)."""
+    game = ONE_CHANGE_GAME
+    cells = {(game, k): cells.get((game, k), []) for k in keys}
+    seeds = {game: SPLIT_SEEDS}
+    lacking = incomplete(cells, seeds, keys)
+    if lacking:
+        return _not_drawn(reading, lacking), None
+    return "", score_runs(cells, seeds, keys)[0]
+
+
+def _verdict_text(estimates: list[Estimate]) -> str:
+    """The games-and-runs interval at the first bootstrap seed and the verdict over all."""
+    across = _across(estimates)
+    return f"{across[0].text()} **{stable_verdict(across, 0.0)}**"
+
+
 def one_change_cells(out: Path) -> dict:
     """The DistShift1 one-change reading's runs: part 2's ``scale_none`` and ``raw_none`` cells
     (``pays_conditioning``) and the scale-10 ones (``pays_dials``)."""
@@ -846,14 +867,9 @@ def one_change_reading(cells) -> str:
         'One-change reading not yet drawn: 6 of its cells lack seeds, 28 runs in all.'
     """
     keys = [k for m in INSURANCE_METHODS for k in _one_change_keys(m)]
-    game = ONE_CHANGE_GAME
-    cells = {k: v for k, v in cells.items() if k[0] == game}
-    cells |= {(game, k): [] for k in keys if (game, k) not in cells}
-    seeds = {game: SPLIT_SEEDS}
-    lacking = incomplete(cells, seeds, keys)
-    if lacking:
-        return _not_drawn("One-change", lacking)
-    [runs] = score_runs(cells, seeds, keys)
+    waiting, runs = _one_game_runs(cells, "One-change", keys)
+    if runs is None:
+        return waiting
 
     def statistics(means: np.ndarray) -> dict[str, np.ndarray]:
         out = {}
@@ -864,15 +880,9 @@ def one_change_reading(cells) -> str:
 
     found = _bootstrapped([runs], statistics)
     wins = {k: int((row >= SPLIT).sum()) for k, row in zip(keys, runs, strict=True)}
-    mean = dict(zip(keys, runs.mean(axis=1), strict=True))
-    n = len(SPLIT_SEEDS)
-
-    def text(estimates: list[Estimate]) -> str:
-        across = _across(estimates)
-        return f"{across[0].text()} **{stable_verdict(across, 0.0)}**"
-
+    cell = dict(zip(keys, runs, strict=True))
     lines = [
-        f"**One change on {game}** (the state multiplied by {ONE_CHANGE_LEVEL} under "
+        f"**One change on {ONE_CHANGE_GAME}** (the state multiplied by {ONE_CHANGE_LEVEL} under "
         f"`scale_none`; seeds 0-4; intervals resample the runs, seeds paired):",
         "",
         "| method | `scale_none` | `raw_none` | scale "
@@ -885,8 +895,8 @@ def one_change_reading(cells) -> str:
         neutral, raw, scaled = _one_change_keys(m)
         lines.append(
             f"| {m} | "
-            + " | ".join(f"{mean[k]:.3f} ({wins[k]}/{n})" for k in (neutral, raw, scaled))
-            + f" | {text(found[f'{m} scale'])} | {text(found[f'{m} raw'])} |"
+            + " | ".join(_mean_and_successes(cell[k]) for k in (neutral, raw, scaled))
+            + f" | {_verdict_text(found[f'{m} scale'])} | {_verdict_text(found[f'{m} raw'])} |"
         )
         hurts = stable_verdict(_across(found[f"{m} scale"]), 0.0) == "worse"
         carries = hurts and wins[scaled] <= wins[raw] + 1
@@ -920,28 +930,22 @@ def beta_reading(cells) -> str:
         >>> beta_reading({})
         'Beta reading not yet drawn: 2 of its cells lack seeds, 10 runs in all.'
     """
-    keys = [_one_change_keys("dcrl")[2], BETA_CELL]
-    game = ONE_CHANGE_GAME
-    cells = {(game, k): cells.get((game, k), []) for k in keys}
-    seeds = {game: SPLIT_SEEDS}
-    lacking = incomplete(cells, seeds, keys)
-    if lacking:
-        return _not_drawn("Beta", lacking)
-    [runs] = score_runs(cells, seeds, keys)
+    waiting, runs = _one_game_runs(cells, "Beta", [_one_change_keys("dcrl")[2], BETA_CELL])
+    if runs is None:
+        return waiting
     found = _bootstrapped([runs], lambda means: {"beta": means[..., 1] - means[..., 0]})
-    across = _across(found["beta"])
-    verdict = stable_verdict(across, 0.0)
-    n = len(SPLIT_SEEDS)
-    called = "**insures here**" if verdict == "better" else "**is not shown to insure here**"
-    half, more = (f"{row.mean():.3f} ({int((row >= SPLIT).sum())}/{n})" for row in runs)
+    better = stable_verdict(_across(found["beta"]), 0.0) == "better"
+    called = "**insures here**" if better else "**is not shown to insure here**"
+    half, more = map(_mean_and_successes, runs)
     return "\n".join(
         [
-            f"**A larger `beta` on {game}** (DCRL, the state multiplied by {ONE_CHANGE_LEVEL} "
-            "under `scale_none`; seeds 0-4; the interval resamples the runs, seeds paired):",
+            f"**A larger `beta` on {ONE_CHANGE_GAME}** (DCRL, the state multiplied by "
+            f"{ONE_CHANGE_LEVEL} under `scale_none`; seeds 0-4; the interval resamples the runs, "
+            "seeds paired):",
             "",
             "| `beta` 1/2 | `beta` 0.8 | 0.8 minus 1/2 |",
             "|---|---|---|",
-            f"| {half} | {more} | {across[0].text()} **{verdict}** |",
+            f"| {half} | {more} | {_verdict_text(found['beta'])} |",
             "",
             f"A larger `beta` {called} (the page's rule).",
         ]
