@@ -137,7 +137,7 @@ def aggregates(scores: dict[str, np.ndarray]) -> dict[str, dict[str, Estimate]]:
     library, metrics = _rly()
 
     def both(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+        return np.array([iqm(x), metrics.aggregate_mean(x)])
 
     with _seeded():
         points, intervals = library.get_interval_estimates(
@@ -151,6 +151,25 @@ def aggregates(scores: dict[str, np.ndarray]) -> dict[str, dict[str, Estimate]]:
         }
         for name in scores
     }
+
+
+def iqm(scores: np.ndarray) -> float:
+    """The interquartile mean of all runs of all games: rliable's ``aggregate_iqm``, to the bit.
+
+    rliable computes it with ``scipy.stats.trim_mean(scores, 0.25, axis=None)``; this is the
+    same partition and the same mean (so the same floating-point sum), without scipy's
+    per-call argument handling, which took 0.2 ms of each of a bootstrap's 10,000 calls. A
+    test checks the two agree bit for bit.
+
+    Examples:
+        >>> import numpy as np
+        >>> iqm(np.array([[0.0, 0.2, 0.4, 1.0], [0.1, 0.3, 0.5, 0.9]]))  # 0.2, 0.3, 0.4, 0.5
+        0.35
+    """
+    flat = np.asarray(scores, dtype=float).ravel()
+    low = int(0.25 * flat.size)  # trim_mean rounds the cut down
+    high = flat.size - low
+    return float(np.mean(np.partition(flat, (low, high - 1))[low:high]))
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:

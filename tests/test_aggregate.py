@@ -71,6 +71,19 @@ def test_the_vectorized_probability_of_improvement_is_rliables(aggregate):
     )
 
 
+
+def test_the_iqm_is_rliables_to_the_bit_and_the_middle_half_by_hand(aggregate):
+    from rliable import metrics
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):  # shapes whose quarter is and is not whole; ties from rounding
+        x = rng.uniform(size=(rng.integers(2, 11), rng.integers(1, 28)))
+        x = np.round(x, 1) if rng.random() < 0.5 else x
+        assert aggregate.iqm(x) == metrics.aggregate_iqm(x)  # the same bits: pages rebuild
+    # 2 x 3 = 6 runs: int(1.5) = 1 cut from each end, the middle four by hand
+    x = np.array([[5.0, 1.0, 3.0], [0.0, 4.0, 2.0]])
+    assert aggregate.iqm(x) == pytest.approx((1.0 + 2.0 + 3.0 + 4.0) / 4)
+
 def test_paired_difference_within_games_matches_the_normal_interval_of_the_mean(aggregate):
     rng = np.random.default_rng(1)
     d = rng.normal(0.3, 1.0, size=(400, 1))  # one game, 400 seeds
