@@ -41,11 +41,15 @@ from torchrl_dcrl.training.sweep import run_sweep
 def run_all(
     suite, games, methods, seeds, frames, out: Path, view: int, threads: int,
     cpus: int | None = None, records: Path | None = None, kept: list[int] | None = None,
+    eval_episodes: int | None = None,
 ) -> list[str]:  # fmt: skip
     """Run every unfinished cell (on Ray, one run per core or ``cpus // threads`` at once, if
     installed); the failures. With ``records``, each run's record is kept as it finishes, and
-    the count of records kept is appended to ``kept``."""
+    the count of records kept is appended to ``kept``; ``eval_episodes`` overrides the suite's
+    final evaluation."""
     base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
+    if eval_episodes is not None:
+        base["eval_episodes"] = eval_episodes
     runs = runs_of(suite, games, methods, seeds, frames, view)
     kept = [] if kept is None else kept
 
@@ -70,6 +74,13 @@ def main() -> None:
         help="the seeds to run and to report (a shared cell may hold more)",
     )
     parser.add_argument("--frames", type=int, default=0, help="override the suite's budget")
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=None,
+        help="override the episodes of each run's final evaluation (default: the suite's, 100): "
+        "a smoke run can take a few, at the price of a noisier eval return",
+    )
     parser.add_argument("--agent-view-size", type=int, default=DEFAULT_VIEW)
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--report-only", action="store_true")
@@ -122,7 +133,7 @@ def main() -> None:
         if not args.report_only:
             for failure in run_all(
                 args.suite, games, methods, seeds, frames, out, view, args.threads,
-                args.cpus or None, records, kept,
+                args.cpus or None, records, kept, args.eval_episodes,
             ):  # fmt: skip
                 print(f"FAILED {failure}")
     finally:  # an interrupted suite keeps what finished too

@@ -89,6 +89,8 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
         "0,1",
         "--frames",
         "512",
+        "--eval-episodes",
+        "3",
         "--out",
         str(tmp_path),
         "--records",
@@ -100,6 +102,10 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert next(x for x in speed if x.startswith("| Empty-Random-6x6-v0 |")).count("+-") == 2
     summaries = sorted(tmp_path.glob("ablation/*/*/seed*/summary.json"))
     assert len(summaries) == 4
+    for path in summaries:  # the evaluation the flag asked for, the suite's budget otherwise
+        summary = json.loads(path.read_text())
+        assert summary["episodes"] == 3 and summary["config"]["eval_episodes"] == 3
+        assert summary["config"]["total_frames"] == 512
     stamps = [p.stat().st_mtime_ns for p in summaries]
     # a rerun finds every run finished and only reports, here with a paired comparison
     again = run(*args, "--compare", "beta1-2,dcrl_state")
