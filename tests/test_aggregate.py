@@ -71,7 +71,6 @@ def test_the_vectorized_probability_of_improvement_is_rliables(aggregate):
     )
 
 
-
 def test_the_iqm_is_rliables_to_the_bit_and_the_middle_half_by_hand(aggregate):
     from rliable import metrics
 
@@ -83,6 +82,7 @@ def test_the_iqm_is_rliables_to_the_bit_and_the_middle_half_by_hand(aggregate):
     # 2 x 3 = 6 runs: int(1.5) = 1 cut from each end, the middle four by hand
     x = np.array([[5.0, 1.0, 3.0], [0.0, 4.0, 2.0]])
     assert aggregate.iqm(x) == pytest.approx((1.0 + 2.0 + 3.0 + 4.0) / 4)
+
 
 def test_paired_difference_within_games_matches_the_normal_interval_of_the_mean(aggregate):
     rng = np.random.default_rng(1)
