@@ -144,7 +144,8 @@ def test_suite_runs_sequentially_without_ray(tmp_path):
     code = (
         "import runpy, sys; sys.modules['ray'] = None; sys.path.insert(0, 'benchmarks'); "
         "sys.argv = ['suite.py', '--suite', 'a2c', '--games', 'MiniGrid-Empty-Random-6x6-v0', "
-        f"'--methods', 'dcrl_adaptive', '--seeds', '3', '--frames', '256', '--out', '{tmp_path}']; "
+        f"'--methods', 'dcrl_adaptive', '--seeds', '3', '--frames', '256', '--eval-episodes', '2', "
+        f"'--out', '{tmp_path}']; "
         "runpy.run_path('benchmarks/suite.py', run_name='__main__')"
     )
     result = subprocess.run(
@@ -155,6 +156,7 @@ def test_suite_runs_sequentially_without_ray(tmp_path):
     summary = tmp_path / "a2c" / "MiniGrid-Empty-Random-6x6-v0" / "dcrl_adaptive" / "seed3"
     config = json.loads((summary / "summary.json").read_text())["config"]
     assert config["beta_schedule"] == "adaptive" and config["seed"] == 3
+    assert config["eval_episodes"] == 2 and config["total_frames"] == 256
 
 
 def test_suite_keeps_each_runs_record_as_it_finishes_not_only_at_the_end(tmp_path, monkeypatch):
