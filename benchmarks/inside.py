@@ -8,7 +8,9 @@ For each (game, method) cell, over the seeds that finished, the mean over the up
 each critic's explained variance of the Monte-Carlo returns of the batch (``mc_ev``: 1 is a
 critic that predicts the return it will see, 0 one no better than the batch mean; ``std`` is
 V(h), ``orc`` the critic that reads the state: V(h, s), or V(s) for AAC), the actor's
-gradient norm and the share of saturated units in each network's tanh head; and the training
+gradient norm (``grad shared`` where the actor shares its trunk with the critics, ``--trunks
+all``: one clip group, so one norm over the actor and its critics, not the actor's alone) and
+the share of saturated units in each network's tanh head; and the training
 return at ``--upto`` (the curve's height there, as the suite reports; without ``--upto``, at
 the run's last logged frame). A metric a method does not log (the recurrent baseline has no
 oracle critic, A2C no clip fraction) is ``-``.
@@ -44,10 +46,14 @@ def cell(runs: list[Path], after: float, upto: float) -> dict[str, float]:
     of its mean.
     """
     out = {}
-    for column, name in {**COLUMNS, "return": "episode_return"}.items():
+    for column, names in {**COLUMNS, "return": "episode_return"}.items():
         per_run = []
         for summary in runs:
-            steps, values = read_scalar(summary.parent / "metrics" / "scalars", f"train/{name}")
+            scalars = summary.parent / "metrics" / "scalars"
+            for name in (names,) if isinstance(names, str) else names:  # the first one logged
+                steps, values = read_scalar(scalars, f"train/{name}")
+                if steps:
+                    break
             if not steps:
                 continue
             value = (

@@ -30,10 +30,24 @@ INSIDE_COLUMNS = {
     "mc_ev std": "mc_explained_variance_standard",
     "mc_ev orc": "mc_explained_variance_oracle",
     "grad actor": "grad_norm_actor",  # no "|" in a markdown column
+    # --trunks all: the actor and its critics are one clip group, so one norm over all of them
+    # (health.parameter_groups names it by the roles it holds, per method)
+    "grad shared": (
+        "grad_norm_actor_oracle_standard",
+        "grad_norm_actor_oracle",
+        "grad_norm_actor_standard",
+    ),
     "sat actor": "saturation_actor",
     "sat std": "saturation_standard",
     "sat orc": "saturation_oracle",
 }
+
+
+def _scalar_names(columns) -> list[str]:
+    """Every scalar that :data:`INSIDE_COLUMNS` reads (a column may name several)."""
+    return [name for names in columns for name in ((names,) if isinstance(names, str) else names)]
+
+
 #: what a record keeps of a run: all that the reports read, and (from issue 18's POPGym suite
 #: on) the scalars of :data:`INSIDE_COLUMNS`, so that benchmarks/inside.py can look inside a run
 #: from its record alone
@@ -41,7 +55,7 @@ KEPT = (
     "summary.json",
     *(
         f"metrics/scalars/train/{name}.csv"
-        for name in ("episode_return", "beta", *INSIDE_COLUMNS.values())
+        for name in ("episode_return", "beta", *_scalar_names(INSIDE_COLUMNS.values()))
     ),
 )
 

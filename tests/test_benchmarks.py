@@ -580,6 +580,43 @@ def test_inside_averages_each_metric_over_the_window_then_over_seeds(tmp_path):
     assert late["return"] == pytest.approx(1.0) and late["entropy"] == pytest.approx(5.0)
 
 
+def test_inside_shows_the_shared_trunks_one_norm_and_records_keep_it_for_every_method():
+    from torchrl_dcrl.envs import make_env
+    from torchrl_dcrl.training import TrainConfig
+    from torchrl_dcrl.training.agent import build_agent
+    from torchrl_dcrl.training.config import TRUNK_ALGORITHMS
+    from torchrl_dcrl.training.health import parameter_groups
+
+    records = benchmark("records")
+    shared = records.INSIDE_COLUMNS["grad shared"]
+    env = make_env("MiniGrid-Empty-5x5-v0", num_envs=1)
+    for algo in TRUNK_ALGORITHMS["all"]:  # the name each method's one clip group logs under
+        config = TrainConfig(env="MiniGrid-Empty-5x5-v0", algo=algo, trunks="all").validate()
+        groups = list(parameter_groups(build_agent(config, env).loss))
+        assert len(groups) == 1 and f"grad_norm_{groups[0]}" in shared, (algo, groups)
+        assert f"metrics/scalars/train/grad_norm_{groups[0]}.csv" in records.KEPT
+    assert "metrics/scalars/train/grad_norm_actor.csv" in records.KEPT
+
+
+def test_inside_reads_the_shared_norm_where_the_actor_has_none(tmp_path):
+    script = benchmark_script("inside")
+    game = "MiniGrid-DoorKey-5x5-v0"
+    for method, scalar, value in (("dcrl-all", "grad_norm_actor_oracle_standard", 0.25),
+                                  ("uaac-all", "grad_norm_actor_oracle", 0.5),
+                                  ("dcrl", "grad_norm_actor", 0.125)):  # fmt: skip
+        _write_summary(tmp_path / game / method, 0, 0.0, 0.0)
+        train = tmp_path / game / method / "seed0" / "metrics" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / f"{scalar}.csv").write_text(f"100,{value}\n200,{3 * value}\n")
+        (train / "episode_return.csv").write_text("100,0.0\n200,1.0\n")
+    text = script["table"](tmp_path, [game], ["dcrl", "dcrl-all", "uaac-all"], 0, 200)
+    header, _, dcrl, dcrl_all, uaac_all = text.splitlines()
+    assert header == "| game | method | n | grad actor | grad shared | return |"
+    assert dcrl == "| DoorKey-5x5-v0 | dcrl | 1 | 0.25 | - | 1 |"  # mean of 0.125 and 0.375
+    assert dcrl_all == "| DoorKey-5x5-v0 | dcrl-all | 1 | - | 0.5 | 1 |"
+    assert uaac_all == "| DoorKey-5x5-v0 | uaac-all | 1 | - | 1 | 1 |"
+
+
 def test_the_verdict_reads_p_of_improvement_at_every_bootstrap_seed_with_the_difference_beside(
     tmp_path,
 ):
