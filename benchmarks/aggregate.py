@@ -159,7 +159,9 @@ def iqm(scores: np.ndarray) -> float:
     rliable computes it with ``scipy.stats.trim_mean(scores, 0.25, axis=None)``; this is the
     same partition and the same mean (so the same floating-point sum), without scipy's
     per-call argument handling, which took 0.2 ms of each of a bootstrap's 10,000 calls. A
-    test checks the two agree bit for bit.
+    test checks the two agree bit for bit. The agreement holds for what reaches it here,
+    finite scores as float64 (:func:`aggregates` takes the reports' score matrices, which
+    hold no NaN); scipy keeps float32 as float32 and lets a NaN through.
 
     Examples:
         >>> import numpy as np

@@ -29,6 +29,7 @@ POPGym's MMER.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from records import keep, load_cells, restore
@@ -63,6 +64,29 @@ def run_all(
     return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
 
 
+def suite_eval_episodes(suite: str) -> int:
+    """The episodes of each run's final evaluation that ``suite`` asks for (its defaults', or
+    :class:`~torchrl_dcrl.training.TrainConfig`'s)."""
+    from torchrl_dcrl.training import TrainConfig
+
+    default = TrainConfig.__dataclass_fields__["eval_episodes"].default
+    return SUITES[suite].defaults().get("eval_episodes", default)
+
+
+def evaluated_otherwise(out: Path, runs, episodes: int) -> list[str]:
+    """The finished runs under ``out`` whose final evaluation ran other than ``episodes``
+    episodes: ``"<run>: <n>"`` each. A finished run is read, not rerun, so a suite run at
+    another ``--eval-episodes`` in the same ``--out`` would mix the two in one table."""
+    found = []
+    for run in runs:
+        path = out / run.name / "summary.json"
+        if path.is_file():
+            config = json.loads(path.read_text()).get("config", {})
+            if config.get("eval_episodes", episodes) != episodes:
+                found.append(f"{run.name}: {config['eval_episodes']}")
+    return found
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--suite", choices=list(SUITES), default="a2c")
@@ -79,7 +103,9 @@ def main() -> None:
         type=int,
         default=None,
         help="override the episodes of each run's final evaluation (default: the suite's, 100): "
-        "a smoke run can take a few, at the price of a noisier eval return",
+        "a smoke run can take a few, at the price of a noisier eval return; refused where "
+        "--out (or --records) holds runs of these cells evaluated otherwise, which would be "
+        "read, not rerun",
     )
     parser.add_argument("--agent-view-size", type=int, default=DEFAULT_VIEW)
     parser.add_argument("--out", default="runs/suites")
@@ -128,6 +154,14 @@ def main() -> None:
     if records:
         if n := restore(records, out, args.suite, games, methods, frames, view):
             print(f"restored {n} finished runs from {records}")
+    episodes = suite_eval_episodes(args.suite) if args.eval_episodes is None else args.eval_episodes
+    if mixed := evaluated_otherwise(out, runs_of(args.suite, games, methods, seeds, frames, view),
+                                    episodes):  # fmt: skip
+        parser.error(
+            f"{len(mixed)} finished runs in {out} were evaluated on other than {episodes} "
+            f"episodes (first: {mixed[0]}), and would be read, not rerun: pass their "
+            "--eval-episodes or another --out"
+        )
     kept: list[int] = []  # the records kept as runs finished, then at the end
     try:
         if not args.report_only:

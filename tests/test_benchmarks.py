@@ -106,6 +106,11 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
         summary = json.loads(path.read_text())
         assert summary["episodes"] == 3 and summary["config"]["eval_episodes"] == 3
         assert summary["config"]["total_frames"] == 512
+    # the suite's own evaluation (100 episodes) over these runs would read them, not rerun them
+    mixed = subprocess.run([sys.executable, *[a for a in args if a not in ("--eval-episodes", "3")],
+                            "--report-only"], capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    assert mixed.returncode == 2 and "4 finished runs" in mixed.stderr
+    assert "evaluated on other than 100 episodes" in mixed.stderr and ": 3)" in mixed.stderr
     stamps = [p.stat().st_mtime_ns for p in summaries]
     # a rerun finds every run finished and only reports, here with a paired comparison
     again = run(*args, "--compare", "beta1-2,dcrl_state")
@@ -138,6 +143,20 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert "| Empty-Random-6x6-v0 |" in text and "### Suite" not in text
     assert (doc.parent / "ablation_curves.png").read_bytes()[:4] == b"\x89PNG"
     assert (doc.parent / "ablation_profiles.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_suite_finds_the_runs_evaluated_otherwise_than_it_asks(tmp_path):
+    suite = benchmark("suite")
+    runs = benchmark("suites").runs_of("a2c", ["MiniGrid-DoorKey-5x5-v0"], ["dcrl", "uaac"],
+                                       [0, 1], 100_000, 3)  # fmt: skip
+    for run, episodes in zip(runs, (100, 3, None), strict=False):  # the last: no summary
+        if episodes is not None:
+            (tmp_path / run.name).mkdir(parents=True)
+            config = {"seed": run.seed, "eval_episodes": episodes}
+            (tmp_path / run.name / "summary.json").write_text(json.dumps({"config": config}))
+    assert suite.suite_eval_episodes("a2c") == 100
+    assert suite.evaluated_otherwise(tmp_path, runs, 100) == [f"{runs[1].name}: 3"]
+    assert suite.evaluated_otherwise(tmp_path, runs, 3) == [f"{runs[0].name}: 100"]
 
 
 def test_suite_runs_sequentially_without_ray(tmp_path):
