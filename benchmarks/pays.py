@@ -12,8 +12,9 @@ on the three tuning games, reported apart): each method's mean under each condit
 them and at its worst, and DCRL minus each baseline under each, over them and worst against
 worst (:func:`conditioning_bootstrap`), and the interim reading of the page's run order
 (:func:`interim_reading`), between the ``<!-- suite:pays_conditioning -->`` markers.
-Part 3 reads ``pays_dials`` (:func:`dial_report`) and, beside it, the two one-change runs on
-DistShift1 (:func:`one_change_reading`, :func:`beta_reading`, between the
+Part 3 reads ``pays_dials`` (:func:`dial_report`) and, beside it, the three one-change runs
+on DistShift1 (:func:`one_change_reading`, :func:`beta_reading`, :func:`noclip_reading`,
+between the
 ``<!-- suite:pays_one_change -->`` markers); part 4 ``pays_view`` (:func:`view_report`).
 Nothing here trains: the runs are ``suite.py``'s; ``--todo`` prints the arguments of every
 run the blocks still lack, in the page's run order (:func:`todo`).
@@ -915,9 +916,15 @@ BETA_CELL = f"dcrl_beta4-5-scale={ONE_CHANGE_LEVEL}"
 def beta_cells(out: Path) -> dict:
     """The second one change's runs: DCRL at scale 10 with beta 1/2 (``pays_dials``) and at
     beta 0.8 (``pays_beta``), on DistShift1."""
-    frames, game, half = SUITES["pays_beta"].frames, [ONE_CHANGE_GAME], _one_change_keys("dcrl")[2]
-    cells = load_cells(out, "pays_dials", game, [half], frames, DEFAULT_VIEW)
-    return cells | load_cells(out, "pays_beta", game, [BETA_CELL], frames, DEFAULT_VIEW)
+    return _with_clipped_scale_10(out, "pays_beta", BETA_CELL)
+
+
+def _with_clipped_scale_10(out: Path, suite: str, key: str) -> dict:
+    """``suite``'s ``key`` cell on DistShift1 and the cell it is one change from: DCRL at scale
+    10, beta 1/2 and the clip (``pays_dials``)."""
+    frames, game = SUITES[suite].frames, [ONE_CHANGE_GAME]
+    cells = load_cells(out, "pays_dials", game, [_one_change_keys("dcrl")[2]], frames, DEFAULT_VIEW)
+    return cells | load_cells(out, suite, game, [key], frames, DEFAULT_VIEW)
 
 
 def beta_reading(cells) -> str:
@@ -930,24 +937,64 @@ def beta_reading(cells) -> str:
         >>> beta_reading({})
         'Beta reading not yet drawn: 2 of its cells lack seeds, 10 runs in all.'
     """
-    waiting, runs = _one_game_runs(cells, "Beta", [_one_change_keys("dcrl")[2], BETA_CELL])
+    return _against_clipped_scale_10(
+        cells, "Beta", BETA_CELL, "A larger `beta`", ("`beta` 1/2", "`beta` 0.8", "0.8 minus 1/2"),
+        ("A larger `beta` **insures here**", "A larger `beta` **is not shown to insure here**"),
+    )  # fmt: skip
+
+
+#: the third one change on DistShift1: DCRL without the clip (constant beta 1/2), at scale 10
+NOCLIP_CELL = f"dcrl_noclip-scale={ONE_CHANGE_LEVEL}"
+
+
+def noclip_cells(out: Path) -> dict:
+    """The third one change's runs: DCRL at scale 10 with the clip (``pays_dials``) and without
+    it (``pays_noclip``), on DistShift1."""
+    return _with_clipped_scale_10(out, "pays_noclip", NOCLIP_CELL)
+
+
+def noclip_reading(cells) -> str:
+    """The third one change's reading: DCRL without the clip minus DCRL with it, both with the
+    state scaled by 10 on DistShift1, as :func:`beta_reading` reads its change; **the clip
+    carries the fall here** when the difference is "better" (the page's rule).
+
+    Examples:
+        >>> noclip_reading({})
+        'No-clip reading not yet drawn: 2 of its cells lack seeds, 10 runs in all.'
+    """
+    return _against_clipped_scale_10(
+        cells, "No-clip", NOCLIP_CELL, "The clip removed",
+        ("the clip", "no clip", "no clip minus the clip"),
+        ("**The clip carries the fall here**", "**The clip is not shown to carry the fall here**"),
+    )  # fmt: skip
+
+
+def _against_clipped_scale_10(
+    cells, reading: str, key: str, title: str, columns: tuple[str, str, str],
+    verdicts: tuple[str, str],
+) -> str:  # fmt: skip
+    """A one change from DCRL at scale 10 (beta 1/2, the clip) on DistShift1: ``key``'s cell
+    minus that one, its interval over runs (seeds paired), the verdict under bootstrap seeds
+    0-4 and the success rates, then the sentence of ``verdicts`` (the first where the
+    difference is "better", else the second); ``columns`` name the two cells and their
+    difference."""
+    waiting, runs = _one_game_runs(cells, reading, [_one_change_keys("dcrl")[2], key])
     if runs is None:
         return waiting
-    found = _bootstrapped([runs], lambda means: {"beta": means[..., 1] - means[..., 0]})
-    better = stable_verdict(_across(found["beta"]), 0.0) == "better"
-    called = "**insures here**" if better else "**is not shown to insure here**"
-    half, more = map(_mean_and_successes, runs)
+    found = _bootstrapped([runs], lambda means: {"change": means[..., 1] - means[..., 0]})
+    better = stable_verdict(_across(found["change"]), 0.0) == "better"
+    before, after = map(_mean_and_successes, runs)
     return "\n".join(
         [
-            f"**A larger `beta` on {ONE_CHANGE_GAME}** (DCRL, the state multiplied by "
+            f"**{title} on {ONE_CHANGE_GAME}** (DCRL, the state multiplied by "
             f"{ONE_CHANGE_LEVEL} under `scale_none`; seeds 0-4; the interval resamples the runs, "
             "seeds paired):",
             "",
-            "| `beta` 1/2 | `beta` 0.8 | 0.8 minus 1/2 |",
+            f"| {' | '.join(columns)} |",
             "|---|---|---|",
-            f"| {half} | {more} | {_verdict_text(found['beta'])} |",
+            f"| {before} | {after} | {_verdict_text(found['change'])} |",
             "",
-            f"A larger `beta` {called} (the page's rule).",
+            f"{verdicts[0] if better else verdicts[1]} (the page's rule).",
         ]
     )
 
@@ -1059,6 +1106,7 @@ def todo(out: Path) -> list[str]:
     scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
     add("pays_dials", lacking_runs(one_change_cells(out), seeds, scaled))
     add("pays_beta", lacking_runs(beta_cells(out), seeds, [BETA_CELL]))
+    add("pays_noclip", lacking_runs(noclip_cells(out), seeds, [NOCLIP_CELL]))
     return lines
 
 
@@ -1082,7 +1130,9 @@ def main() -> None:
                 DEFAULT_VIEW,
             )  # fmt: skip
         scaled = [_one_change_keys(m)[2] for m in INSURANCE_METHODS]
-        for name, keys in (("pays_dials", scaled), ("pays_beta", [BETA_CELL])):
+        for name, keys in (
+            ("pays_dials", scaled), ("pays_beta", [BETA_CELL]), ("pays_noclip", [NOCLIP_CELL])
+        ):  # fmt: skip
             restore(
                 Path(args.records), out, name, [ONE_CHANGE_GAME], keys, SUITES[name].frames,
                 DEFAULT_VIEW,
@@ -1094,7 +1144,13 @@ def main() -> None:
     conditioning = conditioning_report(out)
     figure = Path(args.doc).parent / "pays_dials.png" if args.doc else None
     dials, views = dial_report(out, figure), view_report(out)
-    one_change = one_change_reading(one_change_cells(out)) + "\n\n" + beta_reading(beta_cells(out))
+    one_change = "\n\n".join(
+        [
+            one_change_reading(one_change_cells(out)),
+            beta_reading(beta_cells(out)),
+            noclip_reading(noclip_cells(out)),
+        ]
+    )
     print(table, conditioning, dials, one_change, views, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "pays_probe", table)

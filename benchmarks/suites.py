@@ -586,6 +586,23 @@ SUITES = {
             }
         ),
     ),
+    # issue 40, beside part 3: the third one change on DistShift1, DCRL without the clip
+    # (constant beta 1/2) with the state scaled by 10 under scale_none (against pays_dials's
+    # dcrl-scale=10, the clipped rule)
+    "pays_noclip": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DistShift1-v0"],
+        image_only(
+            {
+                "dcrl_noclip-scale=10": {
+                    "algo": "dcrl_noclip",
+                    "state_dial": "scale=10",
+                    **CONDITIONINGS["scale_none"],
+                }
+            }
+        ),
+    ),
     # issue 40 part 4: the same games at the views 5 and 7 (a cell's own agent_view_size, so
     # each view has its own directory); view 3 is the default's run
     "pays_view": Suite(

@@ -1670,3 +1670,35 @@ def test_the_beta_one_change_reads_dcrl_at_beta_0_8_against_beta_one_half_at_sca
     assert "**is not shown to insure here**" in pays.beta_reading(cells)
     [run] = benchmark("suites").runs_of("pays_beta", [game], [pays.BETA_CELL], [0], 100_000, 3)
     assert ("beta", 0.8) in run.overrides and ("state_dial", "scale=10") in run.overrides
+
+
+def test_the_noclip_one_change_reads_dcrl_without_the_clip_against_the_clip_at_scale_10():
+    pays, suites = benchmark("pays"), benchmark("suites")
+    from types import SimpleNamespace as Run
+
+    def cell(*values):
+        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
+
+    game, clipped = pays.ONE_CHANGE_GAME, "dcrl-scale=10"
+    # the same paired differences as the beta test's (0.9 x 4 and 0): [+0.360, +0.900]
+    cells = {(game, clipped): cell(0, 0, 0, 0, 0.9), (game, pays.NOCLIP_CELL): cell(*[0.9] * 5)}
+    text = pays.noclip_reading(cells)
+    assert "| the clip | no clip | no clip minus the clip |" in text
+    assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
+    assert text.endswith("**The clip carries the fall here** (the page's rule).")
+    # no clip learns on seed 4 only, as the clip does: level
+    cells[game, pays.NOCLIP_CELL] = cell(0, 0, 0, 0, 0.9)
+    assert "**The clip is not shown to carry the fall here**" in pays.noclip_reading(cells)
+    del cells[game, clipped]
+    assert pays.noclip_reading(cells) == (
+        "No-clip reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
+    )
+    # one change: the config of a no-clip run differs from the clipped run's only by the method
+    [run] = suites.runs_of("pays_noclip", [game], [pays.NOCLIP_CELL], [0], 100_000, 3)
+    [base] = suites.runs_of("pays_dials", [game], [clipped], [0], 100_000, 3)
+    defaults = suites.SUITES["pays_noclip"].defaults()
+    assert defaults == suites.SUITES["pays_dials"].defaults()
+    base_config = {**defaults, "total_frames": 100_000}
+    one, other = (r.config(base_config, Path("/tmp")) for r in (run, base))
+    differ = {k for k in vars(one) if getattr(one, k) != getattr(other, k)} - {"log_dir"}
+    assert differ == {"algo"} and (one.algo, other.algo) == ("dcrl_noclip", "dcrl"), differ
