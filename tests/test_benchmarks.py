@@ -1351,13 +1351,15 @@ def test_the_todo_lists_each_lacking_run_once_in_the_pages_order(tmp_path):
     runs = pays.todo(tmp_path)
     # nothing recorded: part 2's 16 cells x 6 games x 3 seeds; each dial's 3 other levels x 2
     # methods x 3 games x 3 seeds (its neutral cells are part 2's); the views' two wider views;
-    # then the one changes on DistShift1, seeds 0-4: two scale-10 cells and one at beta 0.8
+    # then the one changes on DistShift1, seeds 0-4: two scale-10 cells, one at beta 0.8 and
+    # one without the clip
     ones = [f"--suite pays_dials --games {pays.ONE_CHANGE_GAME} --methods {m}-scale=10 --seeds {s}"
             for m in ("uaac", "dcrl") for s in range(5)]  # fmt: skip
-    ones += [f"--suite pays_beta --games {pays.ONE_CHANGE_GAME} --methods {pays.BETA_CELL} "
-             f"--seeds {s}" for s in range(5)]  # fmt: skip
-    assert runs[-15:] == ones
-    runs = runs[:-15]
+    ones += [f"--suite {suite} --games {pays.ONE_CHANGE_GAME} --methods {key} --seeds {s}"
+             for suite, key in (("pays_beta", pays.BETA_CELL), ("pays_noclip", pays.NOCLIP_CELL))
+             for s in range(5)]  # fmt: skip
+    assert runs[-20:] == ones
+    runs = runs[:-20]
     assert len(runs) == 16 * len(games) * 3 + 4 * 3 * 2 * len(dials) * 3 + 2 * 2 * len(dials) * 3
     assert len(set(runs)) == len(runs)
     cells = [line.split(" --methods ")[1].split(" ")[0] for line in runs]
