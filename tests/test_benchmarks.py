@@ -1653,54 +1653,55 @@ def test_the_distshift1_one_change_reading_splits_hurting_from_carrying_raw_code
     )
 
 
-def test_the_beta_one_change_reads_dcrl_at_beta_0_8_against_beta_one_half_at_scale_10():
-    pays = benchmark("pays")
-    from types import SimpleNamespace as Run
-
-    def cell(*values):
-        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
-
-    game, half = pays.ONE_CHANGE_GAME, "dcrl-scale=10"
-    # beta 1/2 learns on seed 4 only, beta 0.8 on every seed: the paired differences are
-    # 0.9 x 4 and 0; a resample of five seeds draws k of the four 0.9s with P(k <= 1) = 0.007
-    # and P(k <= 2) = 0.058, so the 2.5 % quantile is 2 x 0.9 / 5 = 0.36; the top, 0.9
-    cells = {(game, half): cell(0, 0, 0, 0, 0.9), (game, pays.BETA_CELL): cell(*[0.9] * 5)}
-    text = pays.beta_reading(cells)
-    assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
-    assert "A larger `beta` **insures here**" in text
-    cells[game, pays.BETA_CELL] = cell(0, 0, 0, 0, 0.9)
-    assert "**is not shown to insure here**" in pays.beta_reading(cells)
-    [run] = benchmark("suites").runs_of("pays_beta", [game], [pays.BETA_CELL], [0], 100_000, 3)
-    assert ("beta", 0.8) in run.overrides and ("state_dial", "scale=10") in run.overrides
-
-
-def test_the_noclip_one_change_reads_dcrl_without_the_clip_against_the_clip_at_scale_10():
+@pytest.mark.parametrize(
+    "change, header, verdicts, differ",
+    [
+        ("beta", "| `beta` 1/2 | `beta` 0.8 | 0.8 minus 1/2 |",
+         ("A larger `beta` **insures here**", "A larger `beta` **is not shown to insure here**"),
+         {"beta": (0.8, 0.5)}),
+        ("noclip", "| the clip | no clip | no clip minus the clip |",
+         ("**The clip carries the fall here**", "**The clip is not shown to carry the fall here**"),
+         {"algo": ("dcrl_noclip", "dcrl")}),
+    ],
+)  # fmt: skip
+def test_a_one_change_from_dcrl_at_scale_10_reads_its_cell_against_the_clipped_one(
+    change, header, verdicts, differ
+):
     pays, suites = benchmark("pays"), benchmark("suites")
     from types import SimpleNamespace as Run
 
     def cell(*values):
         return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
 
+    reading, key = {"beta": (pays.beta_reading, pays.BETA_CELL),
+                    "noclip": (pays.noclip_reading, pays.NOCLIP_CELL)}[change]  # fmt: skip
+    suite = {"beta": "pays_beta", "noclip": "pays_noclip"}[change]
     game, clipped = pays.ONE_CHANGE_GAME, "dcrl-scale=10"
-    # the same paired differences as the beta test's (0.9 x 4 and 0): [+0.360, +0.900]
-    cells = {(game, clipped): cell(0, 0, 0, 0, 0.9), (game, pays.NOCLIP_CELL): cell(*[0.9] * 5)}
-    text = pays.noclip_reading(cells)
-    assert "| the clip | no clip | no clip minus the clip |" in text
+    # the clipped cell learns on seed 4 only, the changed one on every seed: the paired
+    # differences are 0.9 x 4 and 0; a resample of five seeds draws k of the four 0.9s with
+    # P(k <= 1) = 0.007 and P(k <= 2) = 0.058, so the 2.5 % quantile is 2 x 0.9 / 5 = 0.36;
+    # the top, 0.9
+    cells = {(game, clipped): cell(0, 0, 0, 0, 0.9), (game, key): cell(*[0.9] * 5)}
+    text = reading(cells)
+    assert header in text
     assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
-    assert text.endswith("**The clip carries the fall here** (the page's rule).")
-    # no clip learns on seed 4 only, as the clip does: level
-    cells[game, pays.NOCLIP_CELL] = cell(0, 0, 0, 0, 0.9)
-    assert "**The clip is not shown to carry the fall here**" in pays.noclip_reading(cells)
+    assert text.endswith(f"{verdicts[0]} (the page's rule).")
+    cells[game, key] = cell(0, 0, 0, 0, 0.9)  # learns on seed 4 only, as the clipped cell
+    assert reading(cells).endswith(f"{verdicts[1]} (the page's rule).")
     del cells[game, clipped]
-    assert pays.noclip_reading(cells) == (
-        "No-clip reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
+    assert reading(cells).endswith(
+        "reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
     )
-    # one change: the config of a no-clip run differs from the clipped run's only by the method
-    [run] = suites.runs_of("pays_noclip", [game], [pays.NOCLIP_CELL], [0], 100_000, 3)
+    # one change: the run's config differs from the clipped run's only where the change says
+    [run] = suites.runs_of(suite, [game], [key], [0], 100_000, 3)
     [base] = suites.runs_of("pays_dials", [game], [clipped], [0], 100_000, 3)
-    defaults = suites.SUITES["pays_noclip"].defaults()
+    defaults = suites.SUITES[suite].defaults()
     assert defaults == suites.SUITES["pays_dials"].defaults()
     base_config = {**defaults, "total_frames": 100_000}
     one, other = (r.config(base_config, Path("/tmp")) for r in (run, base))
-    differ = {k for k in vars(one) if getattr(one, k) != getattr(other, k)} - {"log_dir"}
-    assert differ == {"algo"} and (one.algo, other.algo) == ("dcrl_noclip", "dcrl"), differ
+    found = {
+        k: (getattr(one, k), getattr(other, k))
+        for k in vars(one)
+        if getattr(one, k) != getattr(other, k) and k != "log_dir"
+    }
+    assert found == differ and one.state_dial == "scale=10"
