@@ -29,14 +29,22 @@ POPGym's MMER.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from records import keep, load_cells, restore
 from report import paired, report, split_doc, update_doc
 from suites import DEFAULT_VIEW, SUITES, runs_of
 
-from torchrl_dcrl.training.sweep import run_sweep
+from torchrl_dcrl.training.sweep import finished_otherwise, run_sweep
+
+
+def suite_base(suite: str, frames: int, view: int, eval_episodes: int | None = None) -> dict:
+    """The config every run of ``suite`` starts from, at ``frames`` and ``view`` (and
+    ``eval_episodes`` in place of the suite's final evaluation, if given)."""
+    base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
+    if eval_episodes is not None:
+        base["eval_episodes"] = eval_episodes
+    return base
 
 
 def run_all(
@@ -48,9 +56,7 @@ def run_all(
     installed); the failures. With ``records``, each run's record is kept as it finishes, and
     the count of records kept is appended to ``kept``; ``eval_episodes`` overrides the suite's
     final evaluation."""
-    base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
-    if eval_episodes is not None:
-        base["eval_episodes"] = eval_episodes
+    base = suite_base(suite, frames, view, eval_episodes)
     runs = runs_of(suite, games, methods, seeds, frames, view)
     kept = [] if kept is None else kept
 
@@ -62,29 +68,6 @@ def run_all(
         on_finished=on_finished if records else None,
     )  # fmt: skip
     return [f"{r['env']} {r['log_dir']}: {r['error']}" for r in rows if r["status"] == "failed"]
-
-
-def suite_eval_episodes(suite: str) -> int:
-    """The episodes of each run's final evaluation that ``suite`` asks for (its defaults', or
-    :class:`~torchrl_dcrl.training.TrainConfig`'s)."""
-    from torchrl_dcrl.training import TrainConfig
-
-    default = TrainConfig.__dataclass_fields__["eval_episodes"].default
-    return SUITES[suite].defaults().get("eval_episodes", default)
-
-
-def evaluated_otherwise(out: Path, runs, episodes: int) -> list[str]:
-    """The finished runs under ``out`` whose final evaluation ran other than ``episodes``
-    episodes: ``"<run>: <n>"`` each. A finished run is read, not rerun, so a suite run at
-    another ``--eval-episodes`` in the same ``--out`` would mix the two in one table."""
-    found = []
-    for run in runs:
-        path = out / run.name / "summary.json"
-        if path.is_file():
-            config = json.loads(path.read_text()).get("config", {})
-            if config.get("eval_episodes", episodes) != episodes:
-                found.append(f"{run.name}: {config['eval_episodes']}")
-    return found
 
 
 def main() -> None:
@@ -103,9 +86,9 @@ def main() -> None:
         type=int,
         default=None,
         help="override the episodes of each run's final evaluation (default: the suite's, 100): "
-        "a smoke run can take a few, at the price of a noisier eval return; refused where "
-        "--out (or --records) holds runs of these cells evaluated otherwise, which would be "
-        "read, not rerun",
+        "a smoke run can take a few, at the price of a noisier eval return. Like every "
+        "setting that defines a run, refused where --out (or --records) holds finished runs "
+        "of these cells run otherwise, which would be read, not rerun",
     )
     parser.add_argument("--agent-view-size", type=int, default=DEFAULT_VIEW)
     parser.add_argument("--out", default="runs/suites")
@@ -154,13 +137,13 @@ def main() -> None:
     if records:
         if n := restore(records, out, args.suite, games, methods, frames, view):
             print(f"restored {n} finished runs from {records}")
-    episodes = suite_eval_episodes(args.suite) if args.eval_episodes is None else args.eval_episodes
-    if mixed := evaluated_otherwise(out, runs_of(args.suite, games, methods, seeds, frames, view),
-                                    episodes):  # fmt: skip
+    runs = runs_of(args.suite, games, methods, seeds, frames, view)
+    if otherwise := finished_otherwise(runs, suite_base(args.suite, frames, view,
+                                                        args.eval_episodes), out):  # fmt: skip
         parser.error(
-            f"{len(mixed)} finished runs in {out} were evaluated on other than {episodes} "
-            f"episodes (first: {mixed[0]}), and would be read, not rerun: pass their "
-            "--eval-episodes or another --out"
+            f"{len(otherwise)} finished runs in {out} were run otherwise than this suite asks, "
+            f"and would be read, not rerun (first: {otherwise[0]}): pass the settings they "
+            "were run with (e.g. --eval-episodes), or another --out"
         )
     kept: list[int] = []  # the records kept as runs finished, then at the end
     try:

@@ -145,18 +145,30 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     assert (doc.parent / "ablation_profiles.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_a_suite_finds_the_runs_evaluated_otherwise_than_it_asks(tmp_path):
+def test_a_suite_finds_the_runs_of_its_cells_run_otherwise_than_it_asks(tmp_path):
+    # the suite's own settings (its defaults, budget, view and --eval-episodes) are what its
+    # finished runs are checked against, --report-only included
     suite = benchmark("suite")
     runs = benchmark("suites").runs_of("a2c", ["MiniGrid-DoorKey-5x5-v0"], ["dcrl", "uaac"],
                                        [0, 1], 100_000, 3)  # fmt: skip
+    base = suite.suite_base("a2c", 100_000, 3)
+    assert base["total_frames"] == 100_000 and "eval_episodes" not in base  # TrainConfig's 100
     for run, episodes in zip(runs, (100, 3, None), strict=False):  # the last: no summary
         if episodes is not None:
+            config = {**run.config(base, tmp_path).to_dict(), "eval_episodes": episodes}
             (tmp_path / run.name).mkdir(parents=True)
-            config = {"seed": run.seed, "eval_episodes": episodes}
             (tmp_path / run.name / "summary.json").write_text(json.dumps({"config": config}))
-    assert suite.suite_eval_episodes("a2c") == 100
-    assert suite.evaluated_otherwise(tmp_path, runs, 100) == [f"{runs[1].name}: 3"]
-    assert suite.evaluated_otherwise(tmp_path, runs, 3) == [f"{runs[0].name}: 100"]
+    assert suite.finished_otherwise(runs, base, tmp_path) == [
+        f"{runs[1].name}: --eval-episodes 3 (asked 100)"
+    ]
+    smoke = suite.suite_base("a2c", 100_000, 3, eval_episodes=3)
+    assert suite.finished_otherwise(runs, smoke, tmp_path) == [
+        f"{runs[0].name}: --eval-episodes 100 (asked 3)"
+    ]
+    assert suite.finished_otherwise(runs, suite.suite_base("a2c", 200_000, 3), tmp_path) == [
+        f"{runs[0].name}: --total-frames 100000 (asked 200000)",
+        f"{runs[1].name}: --total-frames 100000 (asked 200000)",
+    ]
 
 
 def test_suite_runs_sequentially_without_ray(tmp_path):

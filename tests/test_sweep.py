@@ -22,6 +22,7 @@ from torchrl_dcrl.training.sweep import (
     SweepRun,
     _checkpoint_returns,
     execute,
+    finished_otherwise,
     make_grid,
     parse_overrides,
     run_sweep,
@@ -88,6 +89,45 @@ def test_a_cluster_too_small_for_one_run_is_refused_before_anything_runs(tmp_pat
     with pytest.raises(ConfigError, match="num_cpus=1 has no room for one run of cpus_per_run=2"):
         run_sweep(runs, BASE, tmp_path, cpus_per_run=2, num_cpus=1)
     assert not (tmp_path / "results.csv").exists()
+
+
+def _finish(run: SweepRun, out: Path, base: dict, **changes) -> None:
+    """A finished run's summary.json, its config as train() writes it, with ``changes``
+    (a value of ``None`` drops the setting, as a record written before it existed lacks it)."""
+    config = {**run.config(base, out).to_dict(), **changes}
+    config = {k: v for k, v in config.items() if v is not None}
+    (out / run.name).mkdir(parents=True)
+    (out / run.name / "summary.json").write_text(json.dumps({"config": config}))
+
+
+def test_finished_runs_run_otherwise_than_asked_are_named_and_refused(tmp_path):
+    # a finished run is read, not rerun: one run with another setting that defines it (beta,
+    # the budget, the final evaluation, a setting its record predates) would be tabulated as
+    # the run asked for
+    runs = make_grid([ENV], ["dcrl"], range(8))
+    _finish(runs[0], tmp_path, BASE)  # as asked
+    _finish(runs[1], tmp_path, BASE, beta=0.2)
+    _finish(runs[2], tmp_path, BASE, total_frames=512)
+    _finish(runs[3], tmp_path, BASE, eval_episodes=100)
+    _finish(runs[4], tmp_path, BASE, trunks=None)  # predates --trunks: separate, as asked
+    _finish(runs[5], tmp_path, BASE, threads=2, collector="multi", progress=True)  # not defining
+    _finish(runs[6], tmp_path, BASE, seed=0)  # runs[6] is seed 6; runs[7] has no summary
+    assert finished_otherwise(runs, BASE, tmp_path) == [
+        f"{ENV}/dcrl/seed1: --beta 0.2 (asked 0.5)",
+        f"{ENV}/dcrl/seed2: --total-frames 512 (asked 256)",
+        f"{ENV}/dcrl/seed3: --eval-episodes 100 (asked 2)",
+        f"{ENV}/dcrl/seed6: --seed 0 (asked 6)",
+    ]
+    # a setting the record lacks reads as its default, so asking for another value is refused
+    assert finished_otherwise(runs[4:5], {**BASE, "trunks": "critics"}, tmp_path) == [
+        f"{ENV}/dcrl/seed4: --trunks 'separate' (asked 'critics')"
+    ]
+    with pytest.raises(ConfigError) as refused:
+        run_sweep(runs, BASE, tmp_path)  # before anything runs, or is written
+    assert str(refused.value).startswith(f"4 finished runs in {tmp_path} were run otherwise than")
+    assert f"(first: {ENV}/dcrl/seed1: --beta 0.2 (asked 0.5))" in str(refused.value)
+    assert not (tmp_path / "results.csv").exists()
+    assert not (tmp_path / runs[7].name).exists()
 
 
 def test_checkpoint_returns_average_each_window(tmp_path):

@@ -25,14 +25,21 @@ from typing import Any
 
 import torch
 
-from torchrl_dcrl.training.config import ConfigError, TrainConfig, parse_value, settings
+from torchrl_dcrl.training.config import (
+    ConfigError,
+    TrainConfig,
+    flag,
+    identity_fields,
+    parse_value,
+    settings,
+)
 from torchrl_dcrl.training.distributed import init_ray
 from torchrl_dcrl.training.faults import Interrupted
 from torchrl_dcrl.training.loop import train
 from torchrl_dcrl.training.plotting import read_scalar
 from torchrl_dcrl.training.summary import read_summary
 
-__all__ = ["SweepRun", "make_grid", "parse_overrides", "run_sweep"]
+__all__ = ["SweepRun", "finished_otherwise", "make_grid", "parse_overrides", "run_sweep"]
 
 #: What a row takes from the run's summary.json.
 SUMMARY_KEYS = ("frames", "wall_s", "fps", "train_return", "eval_return", "eval_success_rate")
@@ -128,6 +135,51 @@ def make_grid(
         for algo in algos
         for combo in combos
     ]
+
+
+def _defining_fields() -> tuple[str, ...]:
+    """The settings a finished run must share with the run asked for, to be read in its place.
+
+    Those that define it (``identity``), its budget and its final evaluation.
+    """
+    return (*identity_fields(), "total_frames", "eval_episodes")
+
+
+def finished_otherwise(
+    runs: Sequence[SweepRun], base: dict[str, Any], out: str | Path
+) -> list[str]:
+    """The finished runs under ``out`` that were run otherwise than ``runs`` ask.
+
+    Each as ``"<run>: --<flag> <stored> (asked <value>)"``, for its first differing setting.
+    A finished run is read, not rerun, so a sweep asked for other settings in the same ``out``
+    would silently tabulate the old runs as the new ones. The settings compared are those that
+    define a run (every ``identity`` setting), its budget and its final evaluation. A setting
+    the stored config lacks predates it, and is read as its default (the value that kept the
+    old behaviour when it was added).
+
+    Examples:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp())
+        >>> run = SweepRun("MiniGrid-DoorKey-5x5-v0", "dcrl", 0)
+        >>> (out / run.name).mkdir(parents=True)
+        >>> stored = {"env": run.env, "algo": "dcrl", "seed": 0, "beta": 0.2}
+        >>> _ = (out / run.name / "summary.json").write_text(json.dumps({"config": stored}))
+        >>> finished_otherwise([run], {"beta": 0.5}, out)
+        ['MiniGrid-DoorKey-5x5-v0/dcrl/seed0: --beta 0.2 (asked 0.5)']
+    """
+    out, default, found = Path(out), TrainConfig(), []
+    for run in runs:
+        path = out / run.name / "summary.json"
+        if not path.is_file():
+            continue
+        stored = read_summary(path).get("config", {})
+        asked = run.config(base, out)
+        for name in _defining_fields():
+            was = stored.get(name, getattr(default, name))
+            if was != getattr(asked, name):
+                found.append(f"{run.name}: --{flag(name)} {was!r} (asked {getattr(asked, name)!r})")
+                break
+    return found
 
 
 def _checkpoint_returns(log_dir: Path, every_frames: int) -> list[list[float]]:
@@ -229,8 +281,9 @@ def run_sweep(
         One row per run (the content of ``results.json``), in the order of ``runs``.
 
     Raises:
-        ConfigError: a run's config is invalid (named), or ``address`` is given and Ray is
-            missing.
+        ConfigError: a run's config is invalid (named), a finished run under ``out`` was run
+            with other settings than asked (:func:`finished_otherwise`; named), or ``address``
+            is given and Ray is missing.
     """
     if num_cpus is not None and num_cpus < cpus_per_run:
         raise ConfigError(
@@ -239,6 +292,11 @@ def run_sweep(
         )
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
+    if otherwise := finished_otherwise(runs, base, out):
+        raise ConfigError(
+            f"{len(otherwise)} finished runs in {out} were run otherwise than asked, and would "
+            f"be read, not rerun (first: {otherwise[0]}): remove them or use another out"
+        )
     table_dir = Path(table_dir) if table_dir is not None else out
     rows: dict[SweepRun, dict] = {}
     todo = []
