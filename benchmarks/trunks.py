@@ -11,7 +11,11 @@ Hopper-P) and each layout of ``suites.TRUNK_LAYOUTS`` (DCRL with ``critics``, DC
 ``aggregate.BOOTSTRAP_SEEDS``, its verdict by ``aggregate.stable_verdict`` against 0.5, and
 where the games share a scale the mean difference (games and runs resampled). The separate
 cells are the suites' own runs (``suites.SHARED``). The table goes between the page's
-``<!-- suite:trunks_learning -->`` markers. Nothing here trains: the runs are ``suite.py``'s.
+``<!-- suite:trunks_learning -->`` markers. Nothing here trains: the runs are ``suite.py``'s;
+``--todo`` prints the arguments of every run the study still lacks, in the page's run order
+(:func:`todo`).
+
+    python benchmarks/trunks.py --records benchmarks/records --todo
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from pathlib import Path
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
 from records import load_cells, restore
 from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
-from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS
+from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS, home
 
 #: suite -> how the table names it
 STUDY = {
@@ -32,6 +36,13 @@ STUDY = {
 }
 #: a verdict needs this many seeds of both cells (as verdict.py's MIN_P_SEEDS)
 MIN_SEEDS = 3
+#: suite -> the seeds the page's commands run (docs/results/trunks.md, "Learning")
+SEEDS = {
+    "trunks_a2c": range(5),
+    "trunks_popgym": range(3),
+    "trunks_control": range(3),
+    "trunks_pays": range(3),
+}
 
 
 def separate_of(layout: str) -> str:
@@ -75,6 +86,28 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
                 row["difference"] = unpaired_difference(x, y) if one_scale(games) else None
             found.append(row)
     return found
+
+
+def todo(out: Path, suites=STUDY) -> list[str]:
+    """``suite.py`` arguments, one run a line, for every run the study lacks under ``out``.
+
+    Suite by suite in :data:`STUDY`'s order, then seeds first (as ``suite.py`` orders a
+    suite, so that a queue cut short covers every game), each of the suite's methods: the
+    layouts and the separate cells they are judged against. A separate cell shared with
+    another suite (``suites.home``) is looked for, and listed, under its own name there.
+    """
+    lines = []
+    for suite in suites:
+        _, frames, games, methods = SUITES[suite]
+        for seed in SEEDS[suite]:
+            for game in games:
+                for method in methods:
+                    owner, label = home(suite, method, frames, DEFAULT_VIEW, game)
+                    if not (out / owner / game / label / f"seed{seed}" / "summary.json").is_file():
+                        lines.append(
+                            f"--suite {suite} --games {game} --methods {method} --seeds {seed}"
+                        )
+    return lines
 
 
 def verdict_of(row: dict) -> str:
@@ -127,10 +160,19 @@ def table(found: list[dict]) -> str:
 
 
 def main() -> None:
-    args = reader_parser(__doc__).parse_args()
-    if args.doc:
+    parser = reader_parser(__doc__)
+    parser.add_argument(
+        "--todo", action="store_true",
+        help="print, one run a line, the suite.py arguments of every run the study lacks, in "
+        "the page's run order, and write nothing",
+    )  # fmt: skip
+    args = parser.parse_args()
+    if args.doc and not args.todo:
         split_doc(Path(args.doc), "trunks_learning")  # a bad --doc fails now
     found = rows(Path(args.out), Path(args.records) if args.records else None)
+    if args.todo:
+        print("\n".join(todo(Path(args.out))))
+        return
     text = table(found)
     print(text)
     if args.doc:

@@ -1717,3 +1717,30 @@ def test_a_one_change_from_dcrl_at_scale_10_reads_its_cell_against_the_clipped_o
         if getattr(one, k) != getattr(other, k) and k != "log_dir"
     }
     assert found == differ and one.state_dial == "scale=10"
+
+
+def test_the_trunks_todo_lists_each_lacking_run_seeds_first_and_shared_cells_where_they_live(
+    tmp_path,
+):
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    games = suites.SUITES["trunks_a2c"].games
+    methods = list(suites.SUITES["trunks_a2c"].methods)  # dcrl, uaac, then the three layouts
+    assert methods[:2] == ["dcrl", "uaac"] and set(methods[2:]) == set(suites.TRUNK_LAYOUTS)
+    runs = trunks.todo(tmp_path, ["trunks_a2c"])
+    assert len(runs) == len(set(runs)) == 5 * len(games) * len(methods)
+    assert runs[0] == f"--suite trunks_a2c --games {games[0]} --methods dcrl --seeds 0"
+    seeds = [int(line.rsplit(" ", 1)[1]) for line in runs]
+    assert seeds == sorted(seeds)  # seeds first: a queue cut short covers every game
+    # the separate cells are paper_a2c's runs: one there is found; the layouts' own in trunks_a2c
+    _write_summary(tmp_path / "paper_a2c" / games[1] / "dcrl", 0, 0.5, 0.5)
+    _write_summary(tmp_path / "trunks_a2c" / games[1] / "dcrl-all", 0, 0.5, 0.5)
+    _write_summary(tmp_path / "trunks_a2c" / games[1] / "uaac", 0, 0.5, 0.5)  # not where it lives
+    after = trunks.todo(tmp_path, ["trunks_a2c"])
+    gone = set(runs) - set(after)
+    found = ("dcrl", "dcrl-all")
+    assert gone == {f"--suite trunks_a2c --games {games[1]} --methods {m} --seeds 0" for m in found}
+    # every line is a run suite.py would make, under the name todo looked for
+    for line in after[:20]:
+        _, suite, _, game, _, method, _, seed = line.split()
+        (run,) = suites.runs_of(suite, [game], [method], [int(seed)], 100_000, suites.DEFAULT_VIEW)
+        assert not (tmp_path / run.name / "summary.json").exists()
