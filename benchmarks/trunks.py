@@ -164,7 +164,7 @@ def main() -> None:
     parser.add_argument(
         "--todo", action="store_true",
         help="print, one run a line, the suite.py arguments of every run the study lacks, in "
-        "the page's run order, and write nothing",
+        "the page's run order, and write no page (--records are still restored into --out)",
     )  # fmt: skip
     args = parser.parse_args()
     if args.doc and not args.todo:

@@ -110,7 +110,8 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
     mixed = subprocess.run([sys.executable, *[a for a in args if a not in ("--eval-episodes", "3")],
                             "--report-only"], capture_output=True, text=True, cwd=ROOT)  # fmt: skip
     assert mixed.returncode == 2 and "4 finished runs" in mixed.stderr
-    assert "evaluated on other than 100 episodes" in mixed.stderr and ": 3)" in mixed.stderr
+    assert "run otherwise than this suite asks" in mixed.stderr
+    assert "--eval-episodes 3 (asked 100)" in mixed.stderr
     stamps = [p.stat().st_mtime_ns for p in summaries]
     # a rerun finds every run finished and only reports, here with a paired comparison
     again = run(*args, "--compare", "beta1-2,dcrl_state")
@@ -1735,6 +1736,8 @@ def test_the_trunks_todo_lists_each_lacking_run_seeds_first_and_shared_cells_whe
     _write_summary(tmp_path / "paper_a2c" / games[1] / "dcrl", 0, 0.5, 0.5)
     _write_summary(tmp_path / "trunks_a2c" / games[1] / "dcrl-all", 0, 0.5, 0.5)
     _write_summary(tmp_path / "trunks_a2c" / games[1] / "uaac", 0, 0.5, 0.5)  # not where it lives
+    unfinished = tmp_path / "trunks_a2c" / games[1] / "dcrl-critics" / "seed0"
+    unfinished.mkdir(parents=True)  # a run with no summary yet is still to do
     after = trunks.todo(tmp_path, ["trunks_a2c"])
     gone = set(runs) - set(after)
     found = ("dcrl", "dcrl-all")

@@ -4,6 +4,7 @@ under ``pytest -n`` one worker (the ``ray`` xdist group)."""
 import csv
 import dataclasses
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from torchrl_dcrl.training import ConfigError, TrainConfig, a2c_defaults, train
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.checkpoint import CheckpointError
 from torchrl_dcrl.training.collection import as_sequences, make_collector
+from torchrl_dcrl.training.config import identity_fields
 from torchrl_dcrl.training.sweep import (
     SweepRun,
     _checkpoint_returns,
@@ -102,14 +104,13 @@ def _finish(run: SweepRun, out: Path, base: dict, **changes) -> None:
 
 def test_finished_runs_run_otherwise_than_asked_are_named_and_refused(tmp_path):
     # a finished run is read, not rerun: one run with another setting that defines it (beta,
-    # the budget, the final evaluation, a setting its record predates) would be tabulated as
-    # the run asked for
+    # the budget, the final evaluation) would be tabulated as the run asked for
     runs = make_grid([ENV], ["dcrl"], range(8))
     _finish(runs[0], tmp_path, BASE)  # as asked
     _finish(runs[1], tmp_path, BASE, beta=0.2)
     _finish(runs[2], tmp_path, BASE, total_frames=512)
     _finish(runs[3], tmp_path, BASE, eval_episodes=100)
-    _finish(runs[4], tmp_path, BASE, trunks=None)  # predates --trunks: separate, as asked
+    _finish(runs[4], tmp_path, BASE, trunks=None)  # a record from before --trunks: not judged
     _finish(runs[5], tmp_path, BASE, threads=2, collector="multi", progress=True)  # not defining
     _finish(runs[6], tmp_path, BASE, seed=0)  # runs[6] is seed 6; runs[7] has no summary
     assert finished_otherwise(runs, BASE, tmp_path) == [
@@ -118,16 +119,29 @@ def test_finished_runs_run_otherwise_than_asked_are_named_and_refused(tmp_path):
         f"{ENV}/dcrl/seed3: --eval-episodes 100 (asked 2)",
         f"{ENV}/dcrl/seed6: --seed 0 (asked 6)",
     ]
-    # a setting the record lacks reads as its default, so asking for another value is refused
-    assert finished_otherwise(runs[4:5], {**BASE, "trunks": "critics"}, tmp_path) == [
-        f"{ENV}/dcrl/seed4: --trunks 'separate' (asked 'critics')"
-    ]
+    assert finished_otherwise(runs[4:5], {**BASE, "trunks": "critics"}, tmp_path) == []
     with pytest.raises(ConfigError) as refused:
         run_sweep(runs, BASE, tmp_path)  # before anything runs, or is written
     assert str(refused.value).startswith(f"4 finished runs in {tmp_path} were run otherwise than")
     assert f"(first: {ENV}/dcrl/seed1: --beta 0.2 (asked 0.5))" in str(refused.value)
     assert not (tmp_path / "results.csv").exists()
     assert not (tmp_path / runs[7].name).exists()
+
+
+def test_every_setting_that_defines_a_run_is_compared(tmp_path):
+    # each identity setting, the budget and the evaluation, changed alone in a finished run's
+    # record, is named (the values need not be valid: a record is compared, not validated)
+    run = SweepRun(ENV, "dcrl", 0)
+    names = (*identity_fields(), "total_frames", "eval_episodes")
+    asked = run.config(BASE, tmp_path).to_dict()
+    for name in names:
+        other = {str: lambda v: v + "-other", int: lambda v: v + 1, float: lambda v: v + 0.5}
+        changed = other[type(asked[name])](asked[name])
+        shutil.rmtree(tmp_path / ENV, ignore_errors=True)
+        _finish(run, tmp_path, BASE, **{name: changed})
+        assert finished_otherwise([run], BASE, tmp_path) == [
+            f"{run.name}: --{name.replace('_', '-')} {changed!r} (asked {asked[name]!r})"
+        ], name
 
 
 def test_checkpoint_returns_average_each_window(tmp_path):

@@ -154,8 +154,9 @@ def finished_otherwise(
     A finished run is read, not rerun, so a sweep asked for other settings in the same ``out``
     would silently tabulate the old runs as the new ones. The settings compared are those that
     define a run (every ``identity`` setting), its budget and its final evaluation. A setting
-    the stored config lacks predates it, and is read as its default (the value that kept the
-    old behaviour when it was added).
+    the stored config lacks is not compared: the record predates it, and what the run had in
+    its place cannot be read off the record (a new setting's default is not always the old
+    behaviour: ``grid_coding`` came with ``scale`` where earlier runs read raw codes).
 
     Examples:
         >>> import tempfile
@@ -167,7 +168,7 @@ def finished_otherwise(
         >>> finished_otherwise([run], {"beta": 0.5}, out)
         ['MiniGrid-DoorKey-5x5-v0/dcrl/seed0: --beta 0.2 (asked 0.5)']
     """
-    out, default, found = Path(out), TrainConfig(), []
+    out, found = Path(out), []
     for run in runs:
         path = out / run.name / "summary.json"
         if not path.is_file():
@@ -175,9 +176,9 @@ def finished_otherwise(
         stored = read_summary(path).get("config", {})
         asked = run.config(base, out)
         for name in _defining_fields():
-            was = stored.get(name, getattr(default, name))
-            if was != getattr(asked, name):
-                found.append(f"{run.name}: --{flag(name)} {was!r} (asked {getattr(asked, name)!r})")
+            if name in stored and stored[name] != getattr(asked, name):
+                was, value = stored[name], getattr(asked, name)
+                found.append(f"{run.name}: --{flag(name)} {was!r} (asked {value!r})")
                 break
     return found
 
