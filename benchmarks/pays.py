@@ -1111,13 +1111,7 @@ def todo(out: Path) -> list[str]:
 
 
 def main() -> None:
-    parser = reader_parser(__doc__)
-    parser.add_argument(
-        "--todo", action="store_true",
-        help="print, one run a line, the suite.py arguments of every run the blocks lack, in "
-        "the page's run order, and write nothing",
-    )  # fmt: skip
-    args = parser.parse_args()
+    args = reader_parser(__doc__, todo="the blocks").parse_args()
     out = Path(args.out)
     if args.records:
         for name in (

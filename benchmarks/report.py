@@ -564,13 +564,20 @@ def plot_curves(cells: Cells, games, methods, path: Path, suite: str) -> None:
     plt.close(fig)
 
 
-def reader_parser(doc: str, records: str = "") -> argparse.ArgumentParser:
+def reader_parser(doc: str, records: str = "", todo: str = "") -> argparse.ArgumentParser:
     """The command line of a script that reads a suite's records and writes a page's blocks:
-    ``--out`` (the runs), ``--records`` (restored into ``--out`` first) and ``--doc``."""
+    ``--out`` (the runs), ``--records`` (restored into ``--out`` first) and ``--doc``; with
+    ``todo`` (what lacks runs: "the blocks", "the study"), ``--todo`` too."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--out", default="runs/suites")
     parser.add_argument("--records", default=records, metavar="DIR")
     parser.add_argument("--doc", default="", metavar="MD")
+    if todo:
+        parser.add_argument(
+            "--todo", action="store_true",
+            help=f"print, one run a line, the suite.py arguments of every run {todo} lack, in "
+            "the page's run order, and write no page (--records are still restored into --out)",
+        )  # fmt: skip
     return parser
 
 

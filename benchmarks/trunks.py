@@ -160,13 +160,7 @@ def table(found: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = reader_parser(__doc__)
-    parser.add_argument(
-        "--todo", action="store_true",
-        help="print, one run a line, the suite.py arguments of every run the study lacks, in "
-        "the page's run order, and write no page (--records are still restored into --out)",
-    )  # fmt: skip
-    args = parser.parse_args()
+    args = reader_parser(__doc__, todo="the study").parse_args()
     if args.doc and not args.todo:
         split_doc(Path(args.doc), "trunks_learning")  # a bad --doc fails now
     found = rows(Path(args.out), Path(args.records) if args.records else None)
