@@ -821,11 +821,13 @@ def _one_change_keys(method: str) -> list[str]:
     return [f"{method}-scale_none", f"{method}-raw_none", f"{method}-scale={ONE_CHANGE_LEVEL}"]
 
 
-def _one_game_runs(cells, reading: str, keys: list[str]) -> tuple[str, np.ndarray | None]:
-    """The runs of ``keys``' cells on :data:`ONE_CHANGE_GAME` at seeds 0-4 (``(cells, seeds)``
-    as :func:`score_runs` gives them), or, while some cell lacks a seed, the sentence saying
-    that ``reading`` is not yet drawn (and ``None``)."""
-    game = ONE_CHANGE_GAME
+def _one_game_runs(
+    cells, reading: str, keys: list[str], game: str | None = None
+) -> tuple[str, np.ndarray | None]:
+    """The runs of ``keys``' cells on ``game`` (default :data:`ONE_CHANGE_GAME`) at seeds 0-4
+    (``(cells, seeds)`` as :func:`score_runs` gives them), or, while some cell lacks a seed,
+    the sentence saying that ``reading`` is not yet drawn (and ``None``)."""
+    game = ONE_CHANGE_GAME if game is None else game
     cells = {(game, k): cells.get((game, k), []) for k in keys}
     seeds = {game: SPLIT_SEEDS}
     lacking = incomplete(cells, seeds, keys)

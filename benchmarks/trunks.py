@@ -23,9 +23,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
+from pays import _across, _bootstrapped, _mean_and_successes, _one_game_runs, _verdict_text
 from records import load_cells, restore
 from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
-from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS, home
+from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE, home
 
 #: suite -> how the table names it
 STUDY = {
@@ -110,6 +111,53 @@ def todo(out: Path, suites=STUDY) -> list[str]:
     return lines
 
 
+#: the one change's game and the cell it is judged against (docs/results/trunks.md)
+ONE_CHANGE_GAME, ONE_CHANGE_AGAINST = "MiniGrid-DoorKey-5x5-v0", "dcrl-all"
+
+
+def one_change_cells(out: Path, records: Path | None = None) -> dict:
+    """The one change's runs: ``trunks_a2c``'s DCRL `all` and ``trunks_one_change``'s cell on
+    :data:`ONE_CHANGE_GAME` (restored from ``records`` first, if given)."""
+    cells = {}
+    for suite, key in (("trunks_a2c", ONE_CHANGE_AGAINST), ("trunks_one_change", TRUNK_ONE_CHANGE)):
+        frames = SUITES[suite].frames
+        if records:
+            restore(records, out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
+        cells |= load_cells(out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
+    return cells
+
+
+def one_change_reading(cells) -> str:
+    """The page's one change on DoorKey-5x5: DCRL `all` at ``critic_coeff`` 0.25 minus at 0.5,
+    the final training return's difference with its interval over runs (seeds 0-4 paired),
+    its verdict under bootstrap seeds 0-4, and the success rates; then the page's rule (the
+    value losses' weight **carries the failure** when the difference is "better")."""
+    keys = [ONE_CHANGE_AGAINST, TRUNK_ONE_CHANGE]
+    waiting, runs = _one_game_runs(cells, "The one change's", keys, ONE_CHANGE_GAME)
+    if runs is None:
+        return waiting
+    found = _bootstrapped([runs], lambda means: {"change": means[..., 1] - means[..., 0]})
+    carries = stable_verdict(_across(found["change"]), 0.0) == "better"
+    before, after = map(_mean_and_successes, runs)
+    verdict = (
+        "**The value losses' weight carries the failure here**"
+        if carries
+        else "**The value losses' weight is not shown to carry the failure here**"
+    )
+    return "\n".join(
+        [
+            f"**One change on {ONE_CHANGE_GAME}** (DCRL `all`, A2C 1e5 frames; seeds 0-4; the "
+            "interval resamples the runs, seeds paired):",
+            "",
+            "| `critic_coeff` 0.5 | `critic_coeff` 0.25 | 0.25 minus 0.5 |",
+            "|---|---|---|",
+            f"| {before} | {after} | {_verdict_text(found['change'])} |",
+            "",
+            f"{verdict} (the page's rule).",
+        ]
+    )
+
+
 def verdict_of(row: dict) -> str:
     """The pre-registered verdict: ``P(layout > separate)`` against 0.5 at every bootstrap
     seed; ``-`` below :data:`MIN_SEEDS` seeds.
@@ -162,15 +210,18 @@ def table(found: list[dict]) -> str:
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     if args.doc and not args.todo:
-        split_doc(Path(args.doc), "trunks_learning")  # a bad --doc fails now
-    found = rows(Path(args.out), Path(args.records) if args.records else None)
+        for marker in ("trunks_learning", "trunks_one_change"):
+            split_doc(Path(args.doc), marker)  # a bad --doc fails now
+    records = Path(args.records) if args.records else None
+    found = rows(Path(args.out), records)
     if args.todo:
         print("\n".join(todo(Path(args.out))))
         return
-    text = table(found)
-    print(text)
+    text, one_change = table(found), one_change_reading(one_change_cells(Path(args.out), records))
+    print(text, one_change, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "trunks_learning", text)
+        write_block(Path(args.doc), "trunks_one_change", one_change)
 
 
 if __name__ == "__main__":

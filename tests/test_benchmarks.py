@@ -1747,3 +1747,43 @@ def test_the_trunks_todo_lists_each_lacking_run_seeds_first_and_shared_cells_whe
         _, suite, _, game, _, method, _, seed = line.split()
         (run,) = suites.runs_of(suite, [game], [method], [int(seed)], 100_000, suites.DEFAULT_VIEW)
         assert not (tmp_path / run.name / "summary.json").exists()
+
+
+def test_the_trunks_one_change_reads_dcrl_all_at_half_the_value_weight_against_dcrl_all():
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    from types import SimpleNamespace as Run
+
+    def cell(*values):
+        return [Run(seed=s, summary={"train_return": v}) for s, v in enumerate(values)]
+
+    game, against, key = trunks.ONE_CHANGE_GAME, trunks.ONE_CHANGE_AGAINST, suites.TRUNK_ONE_CHANGE
+    # as the pays one changes' test: paired differences 0.9 x 4 and 0; a resample of five seeds
+    # draws k of the four 0.9s with P(k <= 1) = 0.007 and P(k <= 2) = 0.058, so the 2.5 %
+    # quantile is 2 x 0.9 / 5 = 0.36, the top 0.9
+    cells = {(game, against): cell(0, 0, 0, 0, 0.9), (game, key): cell(*[0.9] * 5)}
+    text = trunks.one_change_reading(cells)
+    assert f"**One change on {game}** (DCRL `all`" in text
+    assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
+    assert text.endswith("**The value losses' weight carries the failure here** (the page's rule).")
+    cells[game, key] = cell(0.9, 0, 0, 0, 0)  # learns on one seed too, another one
+    text = trunks.one_change_reading(cells)
+    assert "| 0.180 (1/5) | 0.180 (1/5) | +0.000 [" in text and "**level** |" in text
+    assert text.endswith("is not shown to carry the failure here** (the page's rule).")
+    del cells[game, key]
+    assert trunks.one_change_reading(cells) == (
+        "The one change's reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
+    )
+    # one change: the run's config differs from trunks_a2c's DCRL `all` only in critic_coeff
+    [run] = suites.runs_of("trunks_one_change", [game], [key], [0], 100_000, 3)
+    [base] = suites.runs_of("trunks_a2c", [game], [against], [0], 100_000, 3)
+    defaults = suites.SUITES["trunks_one_change"].defaults()
+    assert defaults == suites.SUITES["trunks_a2c"].defaults()
+    one, other = (
+        r.config({**defaults, "total_frames": 100_000}, Path("/tmp")) for r in (run, base)
+    )
+    found = {
+        k: (getattr(one, k), getattr(other, k))
+        for k in vars(one)
+        if getattr(one, k) != getattr(other, k) and k != "log_dir"
+    }
+    assert found == {"critic_coeff": (0.25, 0.5)} and one.trunks == "all"
