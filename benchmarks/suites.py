@@ -379,6 +379,8 @@ TRUNK_LAYOUTS = {
 TRUNK_METHODS = {"dcrl": {"algo": "dcrl"}, "uaac": {"algo": "uaac"}, **TRUNK_LAYOUTS}
 #: the one-change cell on DoorKey-5x5: DCRL `all` at critic_coeff 0.25 (docs/results/trunks.md)
 TRUNK_ONE_CHANGE = "dcrl-all-critic0.25"
+#: the second: DCRL `all` at beta 0, the actor's advantage UAAC's, the V(h) head still trained
+TRUNK_BETA0 = "dcrl-all-beta0"
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -503,13 +505,19 @@ SUITES = {
     "trunks_control": Suite(control_defaults, CONTROL_FRAMES, ["Hopper-P-v5"], TRUNK_METHODS),
     # ... and on the study games of docs/results/when_dcrl_pays.md (empty until the probe is done)
     "trunks_pays": Suite(a2c_defaults, 100_000, PAYS_GAMES, image_only(TRUNK_METHODS)),
-    # the one change on DoorKey-5x5 (docs/results/trunks.md): DCRL `all` with each of its two
-    # value losses at half the weight, so that the shared trunk takes UAAC `all`'s total
+    # the one changes on DoorKey-5x5 (docs/results/trunks.md): DCRL `all` with each of its two
+    # value losses at half the weight, so that the shared trunk takes UAAC `all`'s total; and
+    # at beta 0, the actor's advantage UAAC's with V(h)'s head still on the trunk
     "trunks_one_change": Suite(
         a2c_defaults,
         100_000,
         ["MiniGrid-DoorKey-5x5-v0"],
-        image_only({TRUNK_ONE_CHANGE: {**TRUNK_LAYOUTS["dcrl-all"], "critic_coeff": 0.25}}),
+        image_only(
+            {
+                TRUNK_ONE_CHANGE: {**TRUNK_LAYOUTS["dcrl-all"], "critic_coeff": 0.25},
+                TRUNK_BETA0: {**TRUNK_LAYOUTS["dcrl-all"], "beta": 0.0},
+            }
+        ),
     ),
     # issue 31: the one-change runs of the recurrent baseline's image-only DoorKey-5x5, where it
     # learned with no seed of paper_a2c's 5: each part of the input fix undone on its own
