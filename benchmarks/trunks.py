@@ -23,10 +23,17 @@ from __future__ import annotations
 from pathlib import Path
 
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
-from pays import _across, _bootstrapped, _mean_and_successes, _one_game_runs, _verdict_text
+from pays import (
+    SPLIT,
+    _across,
+    _bootstrapped,
+    _mean_and_successes,
+    _one_game_runs,
+    _verdict_text,
+)
 from records import load_cells, restore
 from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
-from suites import DEFAULT_VIEW, SUITES, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE, home
+from suites import DEFAULT_VIEW, SUITES, TRUNK_BETA0, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE, home
 
 #: suite -> how the table names it
 STUDY = {
@@ -116,46 +123,75 @@ ONE_CHANGE_GAME, ONE_CHANGE_AGAINST = "MiniGrid-DoorKey-5x5-v0", "dcrl-all"
 
 
 def one_change_cells(out: Path, records: Path | None = None) -> dict:
-    """The one change's runs: ``trunks_a2c``'s DCRL `all` and ``trunks_one_change``'s cell on
+    """The one changes' runs: ``trunks_a2c``'s DCRL `all` and ``trunks_one_change``'s cells on
     :data:`ONE_CHANGE_GAME` (restored from ``records`` first, if given)."""
     cells = {}
-    for suite, key in (("trunks_a2c", ONE_CHANGE_AGAINST), ("trunks_one_change", TRUNK_ONE_CHANGE)):
+    for suite, keys in (
+        ("trunks_a2c", [ONE_CHANGE_AGAINST]), ("trunks_one_change", [TRUNK_ONE_CHANGE, TRUNK_BETA0])
+    ):  # fmt: skip
         frames = SUITES[suite].frames
         if records:
-            restore(records, out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
-        cells |= load_cells(out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
+            restore(records, out, suite, [ONE_CHANGE_GAME], keys, frames, DEFAULT_VIEW)
+        cells |= load_cells(out, suite, [ONE_CHANGE_GAME], keys, frames, DEFAULT_VIEW)
     return cells
 
 
-def one_change_reading(cells) -> str:
-    """The page's one change on DoorKey-5x5: DCRL `all` at ``critic_coeff`` 0.25 minus at 0.5,
-    the final training return's difference with its interval over runs (seeds 0-4 paired),
-    its verdict under bootstrap seeds 0-4, and the success rates; then the page's rule (the
-    value losses' weight **carries the failure** when the difference is "better")."""
-    keys = [ONE_CHANGE_AGAINST, TRUNK_ONE_CHANGE]
-    waiting, runs = _one_game_runs(cells, "The one change's", keys, ONE_CHANGE_GAME)
+def _against_dcrl_all(cells, key: str, reading: str, columns: tuple[str, str, str], rule):
+    """``key``'s cell minus DCRL `all`'s on :data:`ONE_CHANGE_GAME`: a table of the two cells'
+    means and successes and the difference with its interval over runs (seeds 0-4 paired) and
+    verdict under bootstrap seeds 0-4, then ``rule(verdict, successes of key's cell)``, the
+    page's sentence; or, while a cell lacks a seed, that ``reading`` is not yet drawn."""
+    keys = [ONE_CHANGE_AGAINST, key]
+    waiting, runs = _one_game_runs(cells, f"{reading}'s", keys, ONE_CHANGE_GAME)
     if runs is None:
         return waiting
     found = _bootstrapped([runs], lambda means: {"change": means[..., 1] - means[..., 0]})
-    carries = stable_verdict(_across(found["change"]), 0.0) == "better"
+    verdict = stable_verdict(_across(found["change"]), 0.0)
     before, after = map(_mean_and_successes, runs)
-    verdict = (
-        "**The value losses' weight carries the failure here**"
-        if carries
-        else "**The value losses' weight is not shown to carry the failure here**"
-    )
     return "\n".join(
         [
-            f"**One change on {ONE_CHANGE_GAME}** (DCRL `all`, A2C 1e5 frames; seeds 0-4; the "
+            f"**{reading} on {ONE_CHANGE_GAME}** (DCRL `all`, A2C 1e5 frames; seeds 0-4; the "
             "interval resamples the runs, seeds paired):",
             "",
-            "| `critic_coeff` 0.5 | `critic_coeff` 0.25 | 0.25 minus 0.5 |",
+            f"| {' | '.join(columns)} |",
             "|---|---|---|",
             f"| {before} | {after} | {_verdict_text(found['change'])} |",
             "",
-            f"{verdict} (the page's rule).",
+            f"{rule(verdict, int((runs[1] >= SPLIT).sum()))} (the page's rule).",
         ]
     )
+
+
+def one_change_reading(cells) -> str:
+    """The page's first one change on DoorKey-5x5: DCRL `all` at ``critic_coeff`` 0.25 minus
+    at 0.5 (:func:`_against_dcrl_all`); the value losses' weight **carries the failure** when
+    the difference is "better"."""
+    return _against_dcrl_all(
+        cells, TRUNK_ONE_CHANGE, "The one change",
+        ("`critic_coeff` 0.5", "`critic_coeff` 0.25", "0.25 minus 0.5"),
+        lambda verdict, _: "**The value losses' weight carries the failure here**"
+        if verdict == "better" else
+        "**The value losses' weight is not shown to carry the failure here**",
+    )  # fmt: skip
+
+
+def beta0_reading(cells) -> str:
+    """The page's second one change on DoorKey-5x5: DCRL `all` at ``beta`` 0 minus at 1/2
+    (:func:`_against_dcrl_all`). ``V(h)``'s part of the advantage **carries the failure** when
+    the difference is "better" and at least 3 of 5 seeds learn at ``beta`` 0; the ``V(h)``
+    head's loss on the trunk does when at most 1 of 5 learns; otherwise neither is shown."""
+
+    def rule(verdict: str, learn: int) -> str:
+        if verdict == "better" and learn >= 3:
+            return "**`V(h)`'s part of the advantage carries the failure here**"
+        if learn <= 1:
+            return "**The `V(h)` head's loss on the shared trunk carries the failure here**"
+        return "**Neither `V(h)`'s part of the advantage nor its head is shown to carry it**"
+
+    return _against_dcrl_all(
+        cells, TRUNK_BETA0, "The second one change",
+        ("`beta` 1/2", "`beta` 0", "0 minus 1/2"), rule,
+    )  # fmt: skip
 
 
 def verdict_of(row: dict) -> str:
@@ -217,7 +253,9 @@ def main() -> None:
     if args.todo:
         print("\n".join(todo(Path(args.out))))
         return
-    text, one_change = table(found), one_change_reading(one_change_cells(Path(args.out), records))
+    cells = one_change_cells(Path(args.out), records)
+    text = table(found)
+    one_change = "\n\n".join([one_change_reading(cells), beta0_reading(cells)])
     print(text, one_change, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "trunks_learning", text)

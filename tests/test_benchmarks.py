@@ -1762,28 +1762,55 @@ def test_the_trunks_one_change_reads_dcrl_all_at_half_the_value_weight_against_d
     # quantile is 2 x 0.9 / 5 = 0.36, the top 0.9
     cells = {(game, against): cell(0, 0, 0, 0, 0.9), (game, key): cell(*[0.9] * 5)}
     text = trunks.one_change_reading(cells)
-    assert f"**One change on {game}** (DCRL `all`" in text
+    assert f"**The one change on {game}** (DCRL `all`" in text
     assert "| 0.180 (1/5) | 0.900 (5/5) | +0.720 [+0.360, +0.900] **better** |" in text
     assert text.endswith("**The value losses' weight carries the failure here** (the page's rule).")
     cells[game, key] = cell(0.9, 0, 0, 0, 0)  # learns on one seed too, another one
     text = trunks.one_change_reading(cells)
     assert "| 0.180 (1/5) | 0.180 (1/5) | +0.000 [" in text and "**level** |" in text
     assert text.endswith("is not shown to carry the failure here** (the page's rule).")
-    del cells[game, key]
+    # the second one change: its rule counts the seeds that learn at beta 0
+    beta0 = suites.TRUNK_BETA0
+    for values, sentence in (
+        ((0.9, 0.9, 0.9, 0, 0), "**`V(h)`'s part of the advantage carries the failure here**"),
+        ((0.9, 0, 0, 0, 0), "**The `V(h)` head's loss on the shared trunk carries the failure"),
+        ((0, 0, 0, 0, 0.3), "**The `V(h)` head's loss on the shared trunk carries the failure"),
+        ((0.9, 0.9, 0, 0, 0), "**Neither `V(h)`'s part of the advantage nor its head is shown"),
+    ):
+        cells[game, against] = cell(0, 0, 0, 0, 0.1)
+        cells[game, beta0] = cell(*values)
+        text = trunks.beta0_reading(cells)
+        assert f"**The second one change on {game}**" in text, values
+        assert text.splitlines()[-1].startswith(sentence), values
+    # 3 of 5 learning but a difference that is not "better": neither
+    cells[game, against] = cell(0.9, 0.9, 0.9, 0, 0)
+    cells[game, beta0] = cell(0.9, 0.9, 0.9, 0, 0)
+    assert "**Neither" in trunks.beta0_reading(cells).splitlines()[-1]
+    del cells[game, key], cells[game, beta0]
     assert trunks.one_change_reading(cells) == (
         "The one change's reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
+    )
+    assert trunks.beta0_reading(cells) == (
+        "The second one change's reading not yet drawn: 1 of its cells lack seeds, 5 runs in all."
     )
     # one change: the run's config differs from trunks_a2c's DCRL `all` only in critic_coeff
     [run] = suites.runs_of("trunks_one_change", [game], [key], [0], 100_000, 3)
     [base] = suites.runs_of("trunks_a2c", [game], [against], [0], 100_000, 3)
     defaults = suites.SUITES["trunks_one_change"].defaults()
     assert defaults == suites.SUITES["trunks_a2c"].defaults()
-    one, other = (
-        r.config({**defaults, "total_frames": 100_000}, Path("/tmp")) for r in (run, base)
-    )
+    config = {**defaults, "total_frames": 100_000}
+    one, other = (r.config(config, Path("/tmp")) for r in (run, base))
     found = {
         k: (getattr(one, k), getattr(other, k))
         for k in vars(one)
         if getattr(one, k) != getattr(other, k) and k != "log_dir"
     }
     assert found == {"critic_coeff": (0.25, 0.5)} and one.trunks == "all"
+    [run] = suites.runs_of("trunks_one_change", [game], [beta0], [0], 100_000, 3)
+    changed = run.config(config, Path("/tmp"))
+    found = {
+        k: (getattr(changed, k), getattr(other, k))
+        for k in vars(changed)
+        if getattr(changed, k) != getattr(other, k) and k != "log_dir"
+    }
+    assert found == {"beta": (0.0, 0.5)} and changed.trunks == "all"
