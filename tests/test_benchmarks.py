@@ -1666,6 +1666,15 @@ def test_the_distshift1_one_change_reading_splits_hurting_from_carrying_raw_code
     )
 
 
+def _differences(one, other) -> dict:
+    """The settings (but the log dir) where two run configs differ: ``{name: (one's, other's)}``."""
+    return {
+        k: (getattr(one, k), getattr(other, k))
+        for k in vars(one)
+        if getattr(one, k) != getattr(other, k) and k != "log_dir"
+    }
+
+
 @pytest.mark.parametrize(
     "change, header, verdicts, differ",
     [
@@ -1712,11 +1721,7 @@ def test_a_one_change_from_dcrl_at_scale_10_reads_its_cell_against_the_clipped_o
     assert defaults == suites.SUITES["pays_dials"].defaults()
     base_config = {**defaults, "total_frames": 100_000}
     one, other = (r.config(base_config, Path("/tmp")) for r in (run, base))
-    found = {
-        k: (getattr(one, k), getattr(other, k))
-        for k in vars(one)
-        if getattr(one, k) != getattr(other, k) and k != "log_dir"
-    }
+    found = _differences(one, other)
     assert found == differ and one.state_dial == "scale=10"
 
 
@@ -1800,17 +1805,9 @@ def test_the_trunks_one_change_reads_dcrl_all_at_half_the_value_weight_against_d
     assert defaults == suites.SUITES["trunks_a2c"].defaults()
     config = {**defaults, "total_frames": 100_000}
     one, other = (r.config(config, Path("/tmp")) for r in (run, base))
-    found = {
-        k: (getattr(one, k), getattr(other, k))
-        for k in vars(one)
-        if getattr(one, k) != getattr(other, k) and k != "log_dir"
-    }
+    found = _differences(one, other)
     assert found == {"critic_coeff": (0.25, 0.5)} and one.trunks == "all"
     [run] = suites.runs_of("trunks_one_change", [game], [beta0], [0], 100_000, 3)
     changed = run.config(config, Path("/tmp"))
-    found = {
-        k: (getattr(changed, k), getattr(other, k))
-        for k in vars(changed)
-        if getattr(changed, k) != getattr(other, k) and k != "log_dir"
-    }
+    found = _differences(changed, other)
     assert found == {"beta": (0.0, 0.5)} and changed.trunks == "all"
