@@ -22,6 +22,7 @@ run the blocks still lack, in the page's run order (:func:`todo`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -822,12 +823,11 @@ def _one_change_keys(method: str) -> list[str]:
 
 
 def _one_game_runs(
-    cells, reading: str, keys: list[str], game: str | None = None
+    cells, reading: str, keys: list[str], game: str = ONE_CHANGE_GAME
 ) -> tuple[str, np.ndarray | None]:
-    """The runs of ``keys``' cells on ``game`` (default :data:`ONE_CHANGE_GAME`) at seeds 0-4
-    (``(cells, seeds)`` as :func:`score_runs` gives them), or, while some cell lacks a seed,
-    the sentence saying that ``reading`` is not yet drawn (and ``None``)."""
-    game = ONE_CHANGE_GAME if game is None else game
+    """The runs of ``keys``' cells on ``game`` at seeds 0-4 (``(cells, seeds)`` as
+    :func:`score_runs` gives them), or, while some cell lacks a seed, the sentence saying that
+    ``reading`` is not yet drawn (and ``None``)."""
     cells = {(game, k): cells.get((game, k), []) for k in keys}
     seeds = {game: SPLIT_SEEDS}
     lacking = incomplete(cells, seeds, keys)
@@ -975,28 +975,42 @@ def _against_clipped_scale_10(
     cells, reading: str, key: str, title: str, columns: tuple[str, str, str],
     verdicts: tuple[str, str],
 ) -> str:  # fmt: skip
-    """A one change from DCRL at scale 10 (beta 1/2, the clip) on DistShift1: ``key``'s cell
-    minus that one, its interval over runs (seeds paired), the verdict under bootstrap seeds
-    0-4 and the success rates, then the sentence of ``verdicts`` (the first where the
-    difference is "better", else the second); ``columns`` name the two cells and their
+    """A one change from DCRL at scale 10 (beta 1/2, the clip) on DistShift1
+    (:func:`one_change_block`), then the sentence of ``verdicts``: the first where the
+    difference is "better", else the second; ``columns`` name the two cells and their
     difference."""
-    waiting, runs = _one_game_runs(cells, reading, [_one_change_keys("dcrl")[2], key])
+    return one_change_block(
+        cells, reading, [_one_change_keys("dcrl")[2], key], ONE_CHANGE_GAME,
+        f"**{title} on {ONE_CHANGE_GAME}** (DCRL, the state multiplied by {ONE_CHANGE_LEVEL} "
+        "under `scale_none`; seeds 0-4; the interval resamples the runs, seeds paired)",
+        columns, lambda verdict, _: verdicts[0] if verdict == "better" else verdicts[1],
+    )  # fmt: skip
+
+
+def one_change_block(
+    cells, reading: str, keys: list[str], game: str, heading: str,
+    columns: tuple[str, str, str], rule: Callable[[str, np.ndarray], str],
+) -> str:  # fmt: skip
+    """A one change on one game: ``keys[1]``'s cell minus ``keys[0]``'s at seeds 0-4, after
+    ``heading``, as a table of each cell's mean and successes and the difference with its
+    interval over runs (seeds paired) and its verdict under bootstrap seeds 0-4 (``columns``
+    name the three), then ``rule(verdict, changed cell's runs)``, the page's sentence; or,
+    while a cell lacks a seed, that ``reading`` is not yet drawn."""
+    waiting, runs = _one_game_runs(cells, reading, keys, game)
     if runs is None:
         return waiting
     found = _bootstrapped([runs], lambda means: {"change": means[..., 1] - means[..., 0]})
-    better = stable_verdict(_across(found["change"]), 0.0) == "better"
+    verdict = stable_verdict(_across(found["change"]), 0.0)
     before, after = map(_mean_and_successes, runs)
     return "\n".join(
         [
-            f"**{title} on {ONE_CHANGE_GAME}** (DCRL, the state multiplied by "
-            f"{ONE_CHANGE_LEVEL} under `scale_none`; seeds 0-4; the interval resamples the runs, "
-            "seeds paired):",
+            f"{heading}:",
             "",
             f"| {' | '.join(columns)} |",
             "|---|---|---|",
             f"| {before} | {after} | {_verdict_text(found['change'])} |",
             "",
-            f"{verdicts[0] if better else verdicts[1]} (the page's rule).",
+            f"{rule(verdict, runs[1])} (the page's rule).",
         ]
     )
 

@@ -23,17 +23,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
-from pays import (
-    SPLIT,
-    _across,
-    _bootstrapped,
-    _mean_and_successes,
-    _one_game_runs,
-    _verdict_text,
-)
-from records import load_cells, restore
+from pays import SPLIT, one_change_block
+from records import cell_dir, load_cells, restore
 from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
-from suites import DEFAULT_VIEW, SUITES, TRUNK_BETA0, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE, home
+from suites import DEFAULT_VIEW, SUITES, TRUNK_BETA0, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE
 
 #: suite -> how the table names it
 STUDY = {
@@ -102,7 +95,8 @@ def todo(out: Path, suites=STUDY) -> list[str]:
     Suite by suite in :data:`STUDY`'s order, then seeds first (as ``suite.py`` orders a
     suite, so that a queue cut short covers every game), each of the suite's methods: the
     layouts and the separate cells they are judged against. A separate cell shared with
-    another suite (``suites.home``) is looked for, and listed, under its own name there.
+    another suite is looked for where it lives (``records.cell_dir``), and listed under this
+    suite's name, as ``suite.py`` takes it.
     """
     lines = []
     for suite in suites:
@@ -110,8 +104,8 @@ def todo(out: Path, suites=STUDY) -> list[str]:
         for seed in SEEDS[suite]:
             for game in games:
                 for method in methods:
-                    owner, label = home(suite, method, frames, DEFAULT_VIEW, game)
-                    if not (out / owner / game / label / f"seed{seed}" / "summary.json").is_file():
+                    cell = cell_dir(out, suite, game, method, frames, DEFAULT_VIEW)
+                    if not (cell / f"seed{seed}" / "summary.json").is_file():
                         lines.append(
                             f"--suite {suite} --games {game} --methods {method} --seeds {seed}"
                         )
@@ -137,29 +131,14 @@ def one_change_cells(out: Path, records: Path | None = None) -> dict:
 
 
 def _against_dcrl_all(cells, key: str, reading: str, columns: tuple[str, str, str], rule):
-    """``key``'s cell minus DCRL `all`'s on :data:`ONE_CHANGE_GAME`: a table of the two cells'
-    means and successes and the difference with its interval over runs (seeds 0-4 paired) and
-    verdict under bootstrap seeds 0-4, then ``rule(verdict, successes of key's cell)``, the
-    page's sentence; or, while a cell lacks a seed, that ``reading`` is not yet drawn."""
-    keys = [ONE_CHANGE_AGAINST, key]
-    waiting, runs = _one_game_runs(cells, f"{reading}'s", keys, ONE_CHANGE_GAME)
-    if runs is None:
-        return waiting
-    found = _bootstrapped([runs], lambda means: {"change": means[..., 1] - means[..., 0]})
-    verdict = stable_verdict(_across(found["change"]), 0.0)
-    before, after = map(_mean_and_successes, runs)
-    return "\n".join(
-        [
-            f"**{reading} on {ONE_CHANGE_GAME}** (DCRL `all`, A2C 1e5 frames; seeds 0-4; the "
-            "interval resamples the runs, seeds paired):",
-            "",
-            f"| {' | '.join(columns)} |",
-            "|---|---|---|",
-            f"| {before} | {after} | {_verdict_text(found['change'])} |",
-            "",
-            f"{rule(verdict, int((runs[1] >= SPLIT).sum()))} (the page's rule).",
-        ]
-    )
+    """``key``'s cell minus DCRL `all`'s on :data:`ONE_CHANGE_GAME` (``pays.one_change_block``),
+    then ``rule(verdict, how many of key's seeds learn)``, the page's sentence."""
+    return one_change_block(
+        cells, f"{reading}'s", [ONE_CHANGE_AGAINST, key], ONE_CHANGE_GAME,
+        f"**{reading} on {ONE_CHANGE_GAME}** (DCRL `all`, A2C 1e5 frames; seeds 0-4; the "
+        "interval resamples the runs, seeds paired)",
+        columns, lambda verdict, runs: rule(verdict, int((runs >= SPLIT).sum())),
+    )  # fmt: skip
 
 
 def one_change_reading(cells) -> str:
