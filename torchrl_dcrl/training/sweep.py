@@ -168,13 +168,22 @@ def finished_otherwise(
         >>> finished_otherwise([run], {"beta": 0.5}, out)
         ['MiniGrid-DoorKey-5x5-v0/dcrl/seed0: --beta 0.2 (asked 0.5)']
     """
-    out, found = Path(out), []
-    for run in runs:
-        path = out / run.name / "summary.json"
-        if not path.is_file():
-            continue
-        stored = read_summary(path).get("config", {})
-        asked = run.config(base, out)
+    out = Path(out)
+    summaries = {
+        run: read_summary(path)
+        for run in runs
+        if (path := out / run.name / "summary.json").is_file()
+    }
+    return _run_otherwise({run: run.config(base, out) for run in summaries}, summaries)
+
+
+def _run_otherwise(
+    configs: dict[SweepRun, TrainConfig], summaries: dict[SweepRun, dict]
+) -> list[str]:
+    """:func:`finished_otherwise` on configs already built and summaries already read."""
+    found = []
+    for run, summary in summaries.items():
+        stored, asked = summary.get("config", {}), configs[run]
         for name in _defining_fields():
             if name in stored and stored[name] != getattr(asked, name):
                 was, value = stored[name], getattr(asked, name)
@@ -293,7 +302,12 @@ def run_sweep(
         )
     out = Path(out)
     configs = {run: run.config(base, out) for run in runs}  # every config checked up front
-    if otherwise := finished_otherwise(runs, base, out):
+    summaries = {
+        run: read_summary(path)
+        for run, config in configs.items()
+        if (path := Path(config.log_dir) / "summary.json").is_file()
+    }
+    if otherwise := _run_otherwise(configs, summaries):
         raise ConfigError(
             f"{len(otherwise)} finished runs in {out} were run otherwise than asked, and would "
             f"be read, not rerun (first: {otherwise[0]}): remove them or use another out"
@@ -302,10 +316,8 @@ def run_sweep(
     rows: dict[SweepRun, dict] = {}
     todo = []
     for run, config in configs.items():
-        summary_path = Path(config.log_dir) / "summary.json"
-        if summary_path.is_file():
-            summary = read_summary(summary_path)
-            rows[run] = _row(run, config, "finished", 0, summary)
+        if run in summaries:
+            rows[run] = _row(run, config, "finished", 0, summaries[run])
         else:
             rows[run] = _row(run, config, "pending", 0)
             todo.append(run)
