@@ -302,7 +302,7 @@ def _game_means(per_game: list[np.ndarray]) -> np.ndarray:
     return np.array([g.mean(axis=1) for g in per_game]).mean(axis=0)
 
 
-def _not_drawn(reading: str, lacking: list[str]) -> str:
+def not_drawn(reading: str, lacking: list[str]) -> str:
     return (
         f"{reading} reading not yet drawn: {len(lacking)} of its cells lack seeds, "
         f"{_missing_runs(lacking)} runs in all."
@@ -542,7 +542,7 @@ def interim_reading(cells, games) -> str:
     keys = [f"{m}-{c}" for m in INTERIM_METHODS for c in INTERIM_CONDITIONINGS]
     split, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
-        return _not_drawn("Interim", lacking)
+        return not_drawn("Interim", lacking)
     found = conditioning_bootstrap(per_game, list(INTERIM_METHODS), list(INTERIM_CONDITIONINGS))
     mean = dict(zip(keys, _game_means(per_game), strict=True))
     # the per-game table's columns: each conditioning, UAAC then DCRL
@@ -590,7 +590,7 @@ def insurance_reading(cells, games) -> str:
     keys = _insurance_cells()
     split, lacking, per_game = _split_runs(cells, games, keys)
     if lacking:
-        return _not_drawn("Insurance", lacking)
+        return not_drawn("Insurance", lacking)
     found = conditioning_bootstrap(per_game, list(INSURANCE_METHODS), conds)
     means = _game_means(per_game).reshape(len(INSURANCE_METHODS), -1)
     return "\n".join(
@@ -832,7 +832,7 @@ def _one_game_runs(
     seeds = {game: SPLIT_SEEDS}
     lacking = incomplete(cells, seeds, keys)
     if lacking:
-        return _not_drawn(reading, lacking), None
+        return not_drawn(reading, lacking), None
     return "", score_runs(cells, seeds, keys)[0]
 
 

@@ -381,6 +381,8 @@ TRUNK_METHODS = {"dcrl": {"algo": "dcrl"}, "uaac": {"algo": "uaac"}, **TRUNK_LAY
 TRUNK_ONE_CHANGE = "dcrl-all-critic0.25"
 #: the second: DCRL `all` at beta 0, the actor's advantage UAAC's, the V(h) head still trained
 TRUNK_BETA0 = "dcrl-all-beta0"
+#: the seed count's fresh seeds (docs/results/trunks.md): seeds 0-4 formed its question
+TRUNK_FRESH_SEEDS = tuple(range(5, 25))
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -515,6 +517,21 @@ SUITES = {
         image_only(
             {
                 TRUNK_ONE_CHANGE: {**TRUNK_LAYOUTS["dcrl-all"], "critic_coeff": 0.25},
+                TRUNK_BETA0: {**TRUNK_LAYOUTS["dcrl-all"], "beta": 0.0},
+            }
+        ),
+    ),
+    # the seed count on DoorKey-5x5 (docs/results/trunks.md): fresh seeds 5-24 of DCRL `all`,
+    # UAAC `all` and DCRL `all` at beta 0, each as its own suite runs it, in a tree of their
+    # own so that the earlier readings' seeds 0-4 stay where they were read
+    "trunks_doorkey": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0"],
+        image_only(
+            {
+                "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
+                "uaac-all": TRUNK_LAYOUTS["uaac-all"],
                 TRUNK_BETA0: {**TRUNK_LAYOUTS["dcrl-all"], "beta": 0.0},
             }
         ),

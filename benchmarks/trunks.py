@@ -22,11 +22,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from aggregate import BOOTSTRAP_SEEDS, improvement_across_games, stable_verdict, unpaired_difference
-from pays import SPLIT, one_change_block
+from pays import SPLIT, incomplete, not_drawn, one_change_block
 from records import cell_dir, load_cells, restore
 from report import common_seeds, one_scale, reader_parser, score_matrix, split_doc, write_block
-from suites import DEFAULT_VIEW, SUITES, TRUNK_BETA0, TRUNK_LAYOUTS, TRUNK_ONE_CHANGE
+from scipy.stats import binomtest, fisher_exact
+from suites import (
+    DEFAULT_VIEW,
+    SUITES,
+    TRUNK_BETA0,
+    TRUNK_FRESH_SEEDS,
+    TRUNK_LAYOUTS,
+    TRUNK_ONE_CHANGE,
+)  # fmt: skip
 
 #: suite -> how the table names it
 STUDY = {
@@ -43,7 +52,10 @@ SEEDS = {
     "trunks_popgym": range(3),
     "trunks_control": range(3),
     "trunks_pays": range(3),
+    "trunks_doorkey": TRUNK_FRESH_SEEDS,
 }
+#: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5
+TODO = (*STUDY, "trunks_doorkey")
 
 
 def separate_of(layout: str) -> str:
@@ -89,10 +101,10 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
     return found
 
 
-def todo(out: Path, suites=STUDY) -> list[str]:
+def todo(out: Path, suites=TODO) -> list[str]:
     """``suite.py`` arguments, one run a line, for every run the study lacks under ``out``.
 
-    Suite by suite in :data:`STUDY`'s order, then seeds first (as ``suite.py`` orders a
+    Suite by suite in :data:`TODO`'s order, then seeds first (as ``suite.py`` orders a
     suite, so that a queue cut short covers every game), each of the suite's methods: the
     layouts and the separate cells they are judged against. A separate cell shared with
     another suite is looked for where it lives (``records.cell_dir``), and listed under this
@@ -173,6 +185,123 @@ def beta0_reading(cells) -> str:
     )  # fmt: skip
 
 
+#: the seed count's cells (suite ``trunks_doorkey``) -> the suite that holds their seeds 0-4
+DOORKEY_EARLIER = {
+    "dcrl-all": "trunks_a2c", "uaac-all": "trunks_a2c", TRUNK_BETA0: "trunks_one_change",
+}  # fmt: skip
+#: the seed count's family-wise level: its two tests, Holm's step-down
+DOORKEY_ALPHA = 0.05
+#: below this many of the fresh seeds learning, UAAC `all` leaves test A little power
+DOORKEY_MIN_UAAC = 6
+
+
+def doorkey_cells(out: Path, records: Path | None = None) -> tuple[dict, dict]:
+    """The seed count's runs on :data:`ONE_CHANGE_GAME`: ``trunks_doorkey``'s cells (the fresh
+    seeds), and the same three cells' runs in the suites of :data:`DOORKEY_EARLIER` (seeds 0-4,
+    read by the earlier readings), each restored from ``records`` first, if given."""
+    found = []
+    for suites in ({key: "trunks_doorkey" for key in DOORKEY_EARLIER}, DOORKEY_EARLIER):
+        cells = {}
+        for key, suite in suites.items():
+            frames = SUITES[suite].frames
+            if records:
+                restore(records, out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
+            cells |= load_cells(out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
+        found.append(cells)
+    return found[0], found[1]
+
+
+def holm(pvalues: dict[str, float], alpha: float = DOORKEY_ALPHA) -> dict[str, bool]:
+    """Holm's step-down: which hypotheses are rejected at family-wise level ``alpha``.
+
+    Examples:
+        >>> holm({"a": 0.02, "b": 0.04})
+        {'a': True, 'b': True}
+        >>> holm({"a": 0.03, "b": 0.04})
+        {'a': False, 'b': False}
+        >>> holm({"a": 0.01, "b": 0.2})
+        {'a': True, 'b': False}
+    """
+    rejected, going = {}, True
+    for i, (name, p) in enumerate(sorted(pvalues.items(), key=lambda item: item[1])):
+        going = going and p < alpha / (len(pvalues) - i)
+        rejected[name] = going
+    return {name: rejected[name] for name in pvalues}
+
+
+def doorkey_reading(fresh: dict, earlier: dict) -> str:
+    """The page's seed count on DoorKey-5x5, at the fresh seeds :data:`TRUNK_FRESH_SEEDS`.
+
+    A seed learns when its final training return is at least :data:`pays.SPLIT`. Test A:
+    UAAC `all` learns more often than DCRL `all` at ``beta`` 0 (they differ only in the `V(h)`
+    head on the trunk); test B: DCRL `all` at ``beta`` 0 learns more often than at 1/2 (they
+    differ only in `V(h)`'s part of the actor's advantage). Each is a one-sided Fisher exact
+    test, the two taken together by Holm at :data:`DOORKEY_ALPHA`. Each rate has its Wilson
+    interval; seeds 0-4 (the earlier readings') are shown apart and take no part.
+    """
+    game, keys = ONE_CHANGE_GAME, list(DOORKEY_EARLIER)
+    seeds = TRUNK_FRESH_SEEDS
+    if lacking := incomplete(fresh, {game: seeds}, keys):
+        return not_drawn("The seed count's", lacking)
+    what = {
+        "dcrl-all": "DCRL `all`, `beta` 1/2",
+        TRUNK_BETA0: "DCRL `all`, `beta` 0: UAAC's advantage, the `V(h)` head on the trunk",
+        "uaac-all": "UAAC `all`: UAAC's advantage, no `V(h)` head",
+    }
+    learn: dict[str, int] = {}
+    lines = [
+        f"**The seed count on {game}** (A2C 1e5 frames; seeds {seeds[0]}-{seeds[-1]}, fresh; "
+        f"a seed learns when its final training return is at least {SPLIT}):",
+        "",
+        f"| cell | | learns, seeds {seeds[0]}-{seeds[-1]} | its 95 % Wilson interval | "
+        "mean final training return | seeds 0-4 (the earlier readings; not tested) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key in ("dcrl-all", TRUNK_BETA0, "uaac-all"):
+        runs = np.array([r.summary["train_return"] for r in fresh[game, key] if r.seed in seeds])
+        learn[key] = k = int((runs >= SPLIT).sum())
+        interval = binomtest(k, len(runs)).proportion_ci(0.95, method="wilson")
+        old = [r.summary["train_return"] for r in earlier.get((game, key), []) if r.seed < 5]
+        before = f"{sum(v >= SPLIT for v in old)}/{len(old)}" if old else "-"
+        lines.append(
+            f"| `{key}` | {what[key]} | {k}/{len(runs)} | [{interval.low:.2f}, "
+            f"{interval.high:.2f}] | {runs.mean():.3f} | {before} |"
+        )
+    n = len(seeds)
+
+    def greater(a: str, b: str) -> float:  # one-sided: a learns more often than b
+        table = [[learn[a], n - learn[a]], [learn[b], n - learn[b]]]
+        return float(fisher_exact(table, alternative="greater").pvalue)
+
+    pvalues = {"A": greater("uaac-all", TRUNK_BETA0), "B": greater(TRUNK_BETA0, "dcrl-all")}
+    rejected = holm(pvalues)
+    lines += [
+        "",
+        f"Test A, the `V(h)` head's loss (UAAC `all` learns more often than `beta` 0): one-sided "
+        f"Fisher p = {pvalues['A']:.3f}. Test B, `V(h)`'s part of the advantage (`beta` 0 learns "
+        f"more often than 1/2): p = {pvalues['B']:.3f}. Holm at {DOORKEY_ALPHA}: "
+        f"A {'rejects' if rejected['A'] else 'does not reject'}, "
+        f"B {'rejects' if rejected['B'] else 'does not reject'}.",
+        "",
+    ]
+    if rejected["A"] and rejected["B"]:
+        verdict = "**Both the `V(h)` head's loss and `V(h)`'s part of the advantage lower it**"
+    elif rejected["A"]:
+        verdict = "**The `V(h)` head's loss on the shared trunk lowers the rate**"
+    elif rejected["B"]:
+        verdict = "**`V(h)`'s part of the actor's advantage lowers the rate**"
+    else:
+        verdict = f"**Neither is shown to lower the rate at {n} seeds**"
+    weak = (
+        f"; UAAC `all` learns on fewer than {DOORKEY_MIN_UAAC} of {n} seeds, so test A has "
+        "little power"
+        if learn["uaac-all"] < DOORKEY_MIN_UAAC
+        else ""
+    )
+    lines.append(f"{verdict} (the page's rule{weak}).")
+    return "\n".join(lines)
+
+
 def verdict_of(row: dict) -> str:
     """The pre-registered verdict: ``P(layout > separate)`` against 0.5 at every bootstrap
     seed; ``-`` below :data:`MIN_SEEDS` seeds.
@@ -225,7 +354,7 @@ def table(found: list[dict]) -> str:
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     if args.doc and not args.todo:
-        for marker in ("trunks_learning", "trunks_one_change"):
+        for marker in ("trunks_learning", "trunks_one_change", "trunks_doorkey"):
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
     records = Path(args.records) if args.records else None
     found = rows(Path(args.out), records)
@@ -235,10 +364,12 @@ def main() -> None:
     cells = one_change_cells(Path(args.out), records)
     text = table(found)
     one_change = "\n\n".join([one_change_reading(cells), beta0_reading(cells)])
-    print(text, one_change, sep="\n\n")
+    doorkey = doorkey_reading(*doorkey_cells(Path(args.out), records))
+    print(text, one_change, doorkey, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "trunks_learning", text)
         write_block(Path(args.doc), "trunks_one_change", one_change)
+        write_block(Path(args.doc), "trunks_doorkey", doorkey)
 
 
 if __name__ == "__main__":

@@ -1811,3 +1811,80 @@ def test_the_trunks_one_change_reads_dcrl_all_at_half_the_value_weight_against_d
     changed = run.config(config, Path("/tmp"))
     found = _differences(changed, other)
     assert found == {"beta": (0.0, 0.5)} and changed.trunks == "all"
+
+
+def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_seeds(tmp_path):
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    from math import comb
+    from types import SimpleNamespace as Run
+
+    game, beta0, fresh_seeds = trunks.ONE_CHANGE_GAME, suites.TRUNK_BETA0, suites.TRUNK_FRESH_SEEDS
+    n = len(fresh_seeds)
+
+    def cell(learn: int, seeds=fresh_seeds):  # the first `learn` seeds end at 0.9, the rest 0.05
+        return [Run(seed=s, summary={"train_return": 0.9 if i < learn else 0.05})
+                for i, s in enumerate(seeds)]  # fmt: skip
+
+    def fisher_greater(a: int, b: int) -> float:  # P(X >= a), X the first row's successes
+        total = a + b  # hypergeometric: 2n runs, `total` learn, the first row draws n
+        return sum(
+            comb(total, x) * comb(2 * n - total, n - x) for x in range(a, min(total, n) + 1)
+        ) / comb(2 * n, n)
+
+    def reading(dcrl_all: int, at_beta0: int, uaac_all: int, earlier=None) -> str:
+        fresh = {(game, "dcrl-all"): cell(dcrl_all), (game, beta0): cell(at_beta0),
+                 (game, "uaac-all"): cell(uaac_all)}  # fmt: skip
+        return trunks.doorkey_reading(fresh, earlier or {})
+
+    text = reading(0, 4, 12)
+    assert f"seeds {fresh_seeds[0]}-{fresh_seeds[-1]}, fresh" in text
+    # Wilson's interval by its formula: 4 of 20 -> [0.081, 0.416]
+    z, p = 1.959964, 4 / n
+    centre, half = (p + z * z / (2 * n)), z * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5
+    low, high = (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
+    assert f"| `{beta0}` |" in text and f"| 4/{n} | [{low:.2f}, {high:.2f}] | 0.220 | - |" in text
+    a, b = fisher_greater(12, 4), fisher_greater(4, 0)
+    assert 0.01 < a < 0.025 < 0.05 < b < 0.1  # so Holm rejects A (below 0.025) and stops at B
+    assert (
+        f"Fisher p = {a:.3f}" in text
+        and f"p = {b:.3f}. Holm at 0.05: A rejects, B does not" in text
+    )
+    assert text.endswith(
+        "**The `V(h)` head's loss on the shared trunk lowers the rate** (the page's rule)."
+    )
+    # B alone: beta 0 learns as UAAC `all` does and far more than beta 1/2
+    assert "**`V(h)`'s part of the actor's advantage lowers the rate**" in reading(0, 12, 12)
+    # both: 0, 8, 20 -> p_A and p_B both below 0.025
+    assert fisher_greater(20, 8) < 0.025 and fisher_greater(8, 0) < 0.025
+    assert "**Both the `V(h)` head's loss" in reading(0, 8, 20)
+    # neither; and UAAC `all` too rarely learning to give test A power
+    text = reading(2, 3, 5)
+    neither = "**Neither is shown to lower the rate at 20 seeds** (the page's rule; UAAC `all`"
+    assert f"{neither} learns on fewer than 6 of 20 seeds, so test A has little power)." in text
+    assert "little power" not in reading(2, 3, 6)
+    # seeds 0-4 of the earlier readings are shown, and do not enter the tests
+    earlier = {(game, k): cell(5, range(5)) for k in ("dcrl-all", beta0, "uaac-all")}
+    with_earlier = reading(0, 4, 12, earlier)
+    assert "| 4/20 | " in with_earlier and with_earlier.count(" | 5/5 |") == 3
+    assert with_earlier.splitlines()[-3:] == reading(0, 4, 12).splitlines()[-3:]
+    # a cell short of a fresh seed: not drawn
+    fresh = {(game, "dcrl-all"): cell(0), (game, beta0): cell(4)[:-1], (game, "uaac-all"): cell(12)}
+    assert trunks.doorkey_reading(fresh, {}) == (
+        "The seed count's reading not yet drawn: 1 of its cells lack seeds, 1 runs in all."
+    )
+    # --todo lists its 60 runs after the study's, fresh seeds first
+    lines = trunks.todo(tmp_path)
+    assert trunks.TODO[-1] == "trunks_doorkey" and lines[-1].startswith("--suite trunks_doorkey")
+    ours = [line for line in lines if line.startswith("--suite trunks_doorkey ")]
+    assert len(ours) == 3 * n and ours[0].endswith(f"--methods dcrl-all --seeds {fresh_seeds[0]}")
+    assert [int(line.rsplit(" ", 1)[1]) for line in ours[::3]] == list(fresh_seeds)
+    # the suite's cells are their homes' runs: the same config at every seed
+    defaults = suites.SUITES["trunks_doorkey"].defaults()
+    for key, home in trunks.DOORKEY_EARLIER.items():
+        assert defaults == suites.SUITES[home].defaults()
+        [run] = suites.runs_of("trunks_doorkey", [game], [key], [7], 100_000, 3)
+        [there] = suites.runs_of(home, [game], [key], [7], 100_000, 3)
+        config = {**defaults, "total_frames": 100_000}
+        assert (
+            _differences(run.config(config, Path("/tmp")), there.config(config, Path("/tmp"))) == {}
+        )
