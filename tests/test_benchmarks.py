@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from torchrl_dcrl.training import TrainConfig
+from torchrl_dcrl.training.summary import machine
 
 ROOT = Path(__file__).parents[1]
 
@@ -106,6 +107,7 @@ def test_suite_smoke_runs_reports_and_skips_finished_runs(tmp_path):
         summary = json.loads(path.read_text())
         assert summary["episodes"] == 3 and summary["config"]["eval_episodes"] == 3
         assert summary["config"]["total_frames"] == 512
+        assert summary["machine"] == machine()  # which processor's returns these are
     # the suite's own evaluation (100 episodes) over these runs would read them, not rerun them
     mixed = subprocess.run([sys.executable, *[a for a in args if a not in ("--eval-episodes", "3")],
                             "--report-only"], capture_output=True, text=True, cwd=ROOT)  # fmt: skip

@@ -67,7 +67,7 @@ from torchrl_dcrl.training.logs import (
     warn,
 )
 from torchrl_dcrl.training.plotting import plot_health, plot_learning_curve
-from torchrl_dcrl.training.summary import write_summary
+from torchrl_dcrl.training.summary import machine, write_summary
 
 __all__ = [
     "Run",
@@ -351,6 +351,7 @@ def finish(run: Run) -> dict[str, Any]:
         **results,
         "eval_s": time.perf_counter() - eval_start,
         "health": run.health.summary(),
+        "machine": machine(),  # returns are exact for one processor and vector unit, not across
         "config": config.to_dict(),
     }
     write_summary(run.log_dir, summary)
