@@ -191,8 +191,13 @@ DOORKEY_EARLIER = {
 }  # fmt: skip
 #: the seed count's family-wise level: its two tests, Holm's step-down
 DOORKEY_ALPHA = 0.05
-#: below this many of the fresh seeds learning, UAAC `all` leaves test A little power
-DOORKEY_MIN_UAAC = 6
+#: the seed count's tests: name -> (what it asks, the cell that should learn more often, the other)
+DOORKEY_TESTS = {
+    "A": ("the `V(h)` head's loss (UAAC `all` learns more often than `beta` 0)", "uaac-all",
+          TRUNK_BETA0),
+    "B": ("`V(h)`'s part of the advantage (`beta` 0 learns more often than 1/2)", TRUNK_BETA0,
+          "dcrl-all"),
+}  # fmt: skip
 
 
 def doorkey_cells(out: Path, records: Path | None = None) -> tuple[dict, dict]:
@@ -232,15 +237,16 @@ def holm(pvalues: dict[str, float], alpha: float = DOORKEY_ALPHA) -> dict[str, b
 def doorkey_reading(fresh: dict, earlier: dict) -> str:
     """The page's seed count on DoorKey-5x5, at the fresh seeds :data:`TRUNK_FRESH_SEEDS`.
 
-    A seed learns when its final training return is at least :data:`pays.SPLIT`. Test A:
-    UAAC `all` learns more often than DCRL `all` at ``beta`` 0 (they differ only in the `V(h)`
-    head on the trunk); test B: DCRL `all` at ``beta`` 0 learns more often than at 1/2 (they
-    differ only in `V(h)`'s part of the actor's advantage). Each is a one-sided Fisher exact
-    test, the two taken together by Holm at :data:`DOORKEY_ALPHA`. Each rate has its Wilson
-    interval; seeds 0-4 (the earlier readings') are shown apart and take no part.
+    A seed learns when its final training return is at least :data:`pays.SPLIT` (a run with
+    none does not). Test A: UAAC `all` learns more often than DCRL `all` at ``beta`` 0 (they
+    differ in the `V(h)` head and its loss); test B: DCRL `all` at ``beta`` 0 learns more often
+    than at 1/2 (they differ only in `V(h)`'s part of the actor's advantage). Each is a
+    one-sided Fisher exact test on the counts, unpaired, the two taken together by Holm at
+    :data:`DOORKEY_ALPHA`. A test not rejected whose first cell learns too rarely for any
+    count of the other to reject says so. Each rate has its Wilson interval; seeds before the
+    fresh ones (the earlier readings') are shown apart and take no part.
     """
-    game, keys = ONE_CHANGE_GAME, list(DOORKEY_EARLIER)
-    seeds = TRUNK_FRESH_SEEDS
+    game, keys, seeds = ONE_CHANGE_GAME, list(DOORKEY_EARLIER), TRUNK_FRESH_SEEDS
     if lacking := incomplete(fresh, {game: seeds}, keys):
         return not_drawn("The seed count's", lacking)
     what = {
@@ -254,36 +260,38 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
         f"a seed learns when its final training return is at least {SPLIT}):",
         "",
         f"| cell | | learns, seeds {seeds[0]}-{seeds[-1]} | its 95 % Wilson interval | "
-        "mean final training return | seeds 0-4 (the earlier readings; not tested) |",
+        f"mean final training return | seeds 0-{seeds[0] - 1} (the earlier readings; not "
+        "tested) |",
         "|---|---|---|---|---|---|",
     ]
+    missing = 0
     for key in ("dcrl-all", TRUNK_BETA0, "uaac-all"):
         runs = np.array([r.summary["train_return"] for r in fresh[game, key] if r.seed in seeds])
-        learn[key] = k = int((runs >= SPLIT).sum())
+        missing += int(np.isnan(runs).sum())
+        learn[key] = k = int((runs >= SPLIT).sum())  # NaN is not >= SPLIT: not learning
         interval = binomtest(k, len(runs)).proportion_ci(0.95, method="wilson")
-        old = [r.summary["train_return"] for r in earlier.get((game, key), []) if r.seed < 5]
+        old = [r.summary["train_return"] for r in earlier.get((game, key), []) if r.seed < seeds[0]]
         before = f"{sum(v >= SPLIT for v in old)}/{len(old)}" if old else "-"
         lines.append(
             f"| `{key}` | {what[key]} | {k}/{len(runs)} | [{interval.low:.2f}, "
-            f"{interval.high:.2f}] | {runs.mean():.3f} | {before} |"
+            f"{interval.high:.2f}] | {np.nanmean(runs):.3f} | {before} |"
         )
     n = len(seeds)
 
-    def greater(a: str, b: str) -> float:  # one-sided: a learns more often than b
-        table = [[learn[a], n - learn[a]], [learn[b], n - learn[b]]]
-        return float(fisher_exact(table, alternative="greater").pvalue)
+    def greater(a: int, b: int) -> float:  # one-sided: a of n learn more often than b of n
+        return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)
 
-    pvalues = {"A": greater("uaac-all", TRUNK_BETA0), "B": greater(TRUNK_BETA0, "dcrl-all")}
+    pvalues = {t: greater(learn[more], learn[less]) for t, (_, more, less) in DOORKEY_TESTS.items()}
     rejected = holm(pvalues)
-    lines += [
-        "",
-        f"Test A, the `V(h)` head's loss (UAAC `all` learns more often than `beta` 0): one-sided "
-        f"Fisher p = {pvalues['A']:.3f}. Test B, `V(h)`'s part of the advantage (`beta` 0 learns "
-        f"more often than 1/2): p = {pvalues['B']:.3f}. Holm at {DOORKEY_ALPHA}: "
-        f"A {'rejects' if rejected['A'] else 'does not reject'}, "
-        f"B {'rejects' if rejected['B'] else 'does not reject'}.",
-        "",
-    ]
+    tests = []
+    for name, (asks, more, _) in DOORKEY_TESTS.items():
+        said = "rejects" if rejected[name] else "does not reject"
+        if not rejected[name] and greater(learn[more], 0) >= DOORKEY_ALPHA:
+            said += f" (`{more}` learns on {learn[more]} of {n}: it could not have rejected)"
+        tests.append(f"Test {name}, {asks}: one-sided Fisher p = {pvalues[name]:.3f}; Holm {said}.")
+    if missing:
+        tests.append(f"{missing} of the runs ended with no training return (not learning).")
+    lines += ["", " ".join(tests), ""]
     if rejected["A"] and rejected["B"]:
         verdict = "**Both the `V(h)` head's loss and `V(h)`'s part of the advantage lower it**"
     elif rejected["A"]:
@@ -292,13 +300,7 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
         verdict = "**`V(h)`'s part of the actor's advantage lowers the rate**"
     else:
         verdict = f"**Neither is shown to lower the rate at {n} seeds**"
-    weak = (
-        f"; UAAC `all` learns on fewer than {DOORKEY_MIN_UAAC} of {n} seeds, so test A has "
-        "little power"
-        if learn["uaac-all"] < DOORKEY_MIN_UAAC
-        else ""
-    )
-    lines.append(f"{verdict} (the page's rule{weak}).")
+    lines.append(f"{verdict} (the page's rule at Holm's {DOORKEY_ALPHA}).")
     return "\n".join(lines)
 
 

@@ -1823,20 +1823,22 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     game, beta0, fresh_seeds = trunks.ONE_CHANGE_GAME, suites.TRUNK_BETA0, suites.TRUNK_FRESH_SEEDS
     n = len(fresh_seeds)
 
-    def cell(learn: int, seeds=fresh_seeds):  # the first `learn` seeds end at 0.9, the rest 0.05
-        return [Run(seed=s, summary={"train_return": 0.9 if i < learn else 0.05})
+    def cell(learn: int, seeds=fresh_seeds, top=0.9):  # the first `learn` seeds end at `top`
+        return [Run(seed=s, summary={"train_return": top if i < learn else 0.05})
                 for i, s in enumerate(seeds)]  # fmt: skip
 
     def fisher_greater(a: int, b: int) -> float:  # P(X >= a), X the first row's successes
         total = a + b  # hypergeometric: 2n runs, `total` learn, the first row draws n
-        return sum(
-            comb(total, x) * comb(2 * n - total, n - x) for x in range(a, min(total, n) + 1)
-        ) / comb(2 * n, n)
+        tail = sum(comb(total, x) * comb(2 * n - total, n - x) for x in range(a, min(total, n) + 1))
+        return tail / comb(2 * n, n)
 
-    def reading(dcrl_all: int, at_beta0: int, uaac_all: int, earlier=None) -> str:
-        fresh = {(game, "dcrl-all"): cell(dcrl_all), (game, beta0): cell(at_beta0),
+    def reading(dcrl_all: int, at_beta0: int, uaac_all: int, earlier=None, fresh=None) -> str:
+        cells = {(game, "dcrl-all"): cell(dcrl_all), (game, beta0): cell(at_beta0),
                  (game, "uaac-all"): cell(uaac_all)}  # fmt: skip
-        return trunks.doorkey_reading(fresh, earlier or {})
+        return trunks.doorkey_reading({**cells, **(fresh or {})}, earlier or {})
+
+    def tests_line(text: str) -> str:
+        return text.splitlines()[-3]
 
     text = reading(0, 4, 12)
     assert f"seeds {fresh_seeds[0]}-{fresh_seeds[-1]}, fresh" in text
@@ -1847,23 +1849,40 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     assert f"| `{beta0}` |" in text and f"| 4/{n} | [{low:.2f}, {high:.2f}] | 0.220 | - |" in text
     a, b = fisher_greater(12, 4), fisher_greater(4, 0)
     assert 0.01 < a < 0.025 < 0.05 < b < 0.1  # so Holm rejects A (below 0.025) and stops at B
+    assert f"Fisher p = {a:.3f}; Holm rejects." in tests_line(text)
     assert (
-        f"Fisher p = {a:.3f}" in text
-        and f"p = {b:.3f}. Holm at 0.05: A rejects, B does not" in text
+        f"Fisher p = {b:.3f}; Holm does not reject (`{beta0}` learns on 4 of 20: it could not"
+        in (tests_line(text))
     )
     assert text.endswith(
-        "**The `V(h)` head's loss on the shared trunk lowers the rate** (the page's rule)."
+        "**The `V(h)` head's loss on the shared trunk lowers the rate** (the page's rule at Holm's "
+        "0.05)."
     )
     # B alone: beta 0 learns as UAAC `all` does and far more than beta 1/2
     assert "**`V(h)`'s part of the actor's advantage lowers the rate**" in reading(0, 12, 12)
-    # both: 0, 8, 20 -> p_A and p_B both below 0.025
-    assert fisher_greater(20, 8) < 0.025 and fisher_greater(8, 0) < 0.025
-    assert "**Both the `V(h)` head's loss" in reading(0, 8, 20)
-    # neither; and UAAC `all` too rarely learning to give test A power
-    text = reading(2, 3, 5)
-    neither = "**Neither is shown to lower the rate at 20 seeds** (the page's rule; UAAC `all`"
-    assert f"{neither} learns on fewer than 6 of 20 seeds, so test A has little power)." in text
-    assert "little power" not in reading(2, 3, 6)
+    # Holm, not Bonferroni: p_A 0.013 below 0.025, then p_B 0.046 below 0.05: both
+    assert fisher_greater(14, 6) < 0.025 < fisher_greater(6, 1) < 0.05
+    assert "**Both the `V(h)` head's loss" in reading(1, 6, 14)
+    # neither; a first cell at 4 of 20 could not have rejected, at 5 it could
+    text = reading(0, 4, 4)
+    assert text.endswith(
+        "**Neither is shown to lower the rate at 20 seeds** (the page's rule at Holm's 0.05)."
+    )
+    assert tests_line(text).count("it could not have rejected") == 2
+    assert tests_line(reading(2, 4, 5)).count("it could not have rejected") == 1  # B's only
+    # a run at exactly 0.5 learns; a seed outside the fresh ones is not counted
+    edge = cell(5, top=0.5)
+    text = reading(0, 4, 0, fresh={(game, "uaac-all"): edge})
+    assert "| `uaac-all` | UAAC `all`: UAAC's advantage, no `V(h)` head | 5/20 |" in text
+    stray = [*cell(0), *cell(3, range(25, 28)), *cell(3, range(3))]
+    text = reading(0, 0, 12, fresh={(game, beta0): stray})
+    assert f"| `{beta0}` | DCRL `all`, `beta` 0: UAAC's advantage, the `V(h)` head" in text
+    assert "the `V(h)` head on the trunk | 0/20 |" in text
+    # a finished run with no training return counts as not learning, and is named
+    failed = cell(4)
+    failed[-1] = Run(seed=failed[-1].seed, summary={"train_return": float("nan")})
+    text = reading(0, 4, 12, fresh={(game, beta0): failed})
+    assert "| 4/20 |" in text and "1 of the runs ended with no training return" in text
     # seeds 0-4 of the earlier readings are shown, and do not enter the tests
     earlier = {(game, k): cell(5, range(5)) for k in ("dcrl-all", beta0, "uaac-all")}
     with_earlier = reading(0, 4, 12, earlier)
