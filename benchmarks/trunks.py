@@ -35,7 +35,7 @@ from suites import (
     TRUNK_FRESH_SEEDS,
     TRUNK_LAYOUTS,
     TRUNK_ONE_CHANGE,
-)  # fmt: skip
+)
 
 #: suite -> how the table names it
 STUDY = {
@@ -128,18 +128,24 @@ def todo(out: Path, suites=TODO) -> list[str]:
 ONE_CHANGE_GAME, ONE_CHANGE_AGAINST = "MiniGrid-DoorKey-5x5-v0", "dcrl-all"
 
 
-def one_change_cells(out: Path, records: Path | None = None) -> dict:
-    """The one changes' runs: ``trunks_a2c``'s DCRL `all` and ``trunks_one_change``'s cells on
-    :data:`ONE_CHANGE_GAME` (restored from ``records`` first, if given)."""
+def _game_cells(out: Path, records: Path | None, where) -> dict:
+    """The runs on :data:`ONE_CHANGE_GAME` of each ``(suite, keys)`` of ``where`` (restored
+    from ``records`` first, if given)."""
     cells = {}
-    for suite, keys in (
-        ("trunks_a2c", [ONE_CHANGE_AGAINST]), ("trunks_one_change", [TRUNK_ONE_CHANGE, TRUNK_BETA0])
-    ):  # fmt: skip
+    for suite, keys in where:
         frames = SUITES[suite].frames
         if records:
             restore(records, out, suite, [ONE_CHANGE_GAME], keys, frames, DEFAULT_VIEW)
         cells |= load_cells(out, suite, [ONE_CHANGE_GAME], keys, frames, DEFAULT_VIEW)
     return cells
+
+
+def one_change_cells(out: Path, records: Path | None = None) -> dict:
+    """The one changes' runs: ``trunks_a2c``'s DCRL `all` and ``trunks_one_change``'s cells on
+    :data:`ONE_CHANGE_GAME` (restored from ``records`` first, if given)."""
+    where = [("trunks_a2c", [ONE_CHANGE_AGAINST]),
+             ("trunks_one_change", [TRUNK_ONE_CHANGE, TRUNK_BETA0])]  # fmt: skip
+    return _game_cells(out, records, where)
 
 
 def _against_dcrl_all(cells, key: str, reading: str, columns: tuple[str, str, str], rule):
@@ -204,16 +210,9 @@ def doorkey_cells(out: Path, records: Path | None = None) -> tuple[dict, dict]:
     """The seed count's runs on :data:`ONE_CHANGE_GAME`: ``trunks_doorkey``'s cells (the fresh
     seeds), and the same three cells' runs in the suites of :data:`DOORKEY_EARLIER` (seeds 0-4,
     read by the earlier readings), each restored from ``records`` first, if given."""
-    found = []
-    for suites in ({key: "trunks_doorkey" for key in DOORKEY_EARLIER}, DOORKEY_EARLIER):
-        cells = {}
-        for key, suite in suites.items():
-            frames = SUITES[suite].frames
-            if records:
-                restore(records, out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
-            cells |= load_cells(out, suite, [ONE_CHANGE_GAME], [key], frames, DEFAULT_VIEW)
-        found.append(cells)
-    return found[0], found[1]
+    fresh = _game_cells(out, records, [("trunks_doorkey", list(DOORKEY_EARLIER))])
+    earlier = _game_cells(out, records, [(suite, [key]) for key, suite in DOORKEY_EARLIER.items()])
+    return fresh, earlier
 
 
 def holm(pvalues: dict[str, float], alpha: float = DOORKEY_ALPHA) -> dict[str, bool]:
@@ -265,7 +264,7 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     missing = 0
-    for key in ("dcrl-all", TRUNK_BETA0, "uaac-all"):
+    for key in keys:
         runs = np.array([r.summary["train_return"] for r in fresh[game, key] if r.seed in seeds])
         missing += int(np.isnan(runs).sum())
         learn[key] = k = int((runs >= SPLIT).sum())  # NaN is not >= SPLIT: not learning
