@@ -381,6 +381,8 @@ TRUNK_METHODS = {"dcrl": {"algo": "dcrl"}, "uaac": {"algo": "uaac"}, **TRUNK_LAY
 TRUNK_ONE_CHANGE = "dcrl-all-critic0.25"
 #: the second: DCRL `all` at beta 0, the actor's advantage UAAC's, the V(h) head still trained
 TRUNK_BETA0 = "dcrl-all-beta0"
+#: the one-change cell on Hopper-P: DCRL `critics` with V(h)'s loss at half --critic-coeff
+TRUNK_CONTROL_ONE_CHANGE = "dcrl-critics-vh0.5"
 #: the seed count's fresh seeds (docs/results/trunks.md): seeds 0-4 formed its question
 TRUNK_FRESH_SEEDS = tuple(range(5, 25))
 
@@ -520,6 +522,22 @@ SUITES = {
                 TRUNK_BETA0: {**TRUNK_LAYOUTS["dcrl-all"], "beta": 0.0},
             }
         ),
+    ),
+    # the one change on Hopper-P (docs/results/trunks.md): DCRL `critics` with V(h)'s loss at
+    # half its weight, so that the two losses shape the shared trunk about equally; beside it
+    # the cells it is read against, trunks_control's `critics` and control's separate DCRL
+    "trunks_control_one_change": Suite(
+        control_defaults,
+        CONTROL_FRAMES,
+        ["Hopper-P-v5"],
+        {
+            "dcrl": {"algo": "dcrl"},
+            "dcrl-critics": TRUNK_LAYOUTS["dcrl-critics"],
+            TRUNK_CONTROL_ONE_CHANGE: {
+                **TRUNK_LAYOUTS["dcrl-critics"],
+                "standard_critic_weight": 0.5,
+            },
+        },
     ),
     # the seed count on DoorKey-5x5 (docs/results/trunks.md): fresh seeds 5-24 of DCRL `all`,
     # UAAC `all` and DCRL `all` at beta 0, each as its own suite runs it, in a tree of their
@@ -746,6 +764,10 @@ SHARED = {
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
+    "trunks_control_one_change": {
+        "dcrl": ("control", "dcrl"),
+        "dcrl-critics": ("trunks_control", "dcrl-critics"),
+    },
     "trunks_pays": {m: ("pays_probe", m) for m in ("dcrl", "uaac")},
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep

@@ -32,6 +32,7 @@ from suites import (
     DEFAULT_VIEW,
     SUITES,
     TRUNK_BETA0,
+    TRUNK_CONTROL_ONE_CHANGE,
     TRUNK_FRESH_SEEDS,
     TRUNK_LAYOUTS,
     TRUNK_ONE_CHANGE,
@@ -53,9 +54,11 @@ SEEDS = {
     "trunks_control": range(3),
     "trunks_pays": range(3),
     "trunks_doorkey": TRUNK_FRESH_SEEDS,
+    "trunks_control_one_change": range(3),
 }
-#: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5
-TODO = (*STUDY, "trunks_doorkey")
+#: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5 and
+#: the one change on Hopper-P
+TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change")
 
 
 def separate_of(layout: str) -> str:
@@ -303,6 +306,69 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
     return "\n".join(lines)
 
 
+#: the one change on Hopper-P: its suite, and the cells its reading compares (the change first)
+CONTROL_ONE_CHANGE = "trunks_control_one_change"
+CONTROL_ONE_CHANGE_CELLS = {
+    TRUNK_CONTROL_ONE_CHANGE: "`critics`, `V(h)`'s loss at 0.25",
+    "dcrl-critics": "`critics`, both losses at 0.5",
+    "dcrl": "separate networks",
+}
+
+
+def control_one_change_cells(out: Path, records: Path | None = None) -> dict:
+    """The Hopper-P one change's runs: its cell and the two it is read against, each where it
+    lives (``suites.SHARED``), restored from ``records`` first, if given."""
+    _, frames, games, methods = SUITES[CONTROL_ONE_CHANGE]
+    if records:
+        restore(records, out, CONTROL_ONE_CHANGE, games, list(methods), frames, DEFAULT_VIEW)
+    return load_cells(out, CONTROL_ONE_CHANGE, games, list(methods), frames, DEFAULT_VIEW)
+
+
+def control_one_change_reading(cells) -> str:
+    """The page's one change on Hopper-P: DCRL `critics` with ``V(h)``'s loss at half weight,
+    against `critics` and against separate networks, each by ``P(change > other)`` of the
+    final training return with the runs resampled (one task), its verdict against 0.5 under
+    every bootstrap seed (:func:`verdict_of`); then the page's rule: the weight **carries the
+    gap** when the change is better than `critics` and not worse than separate networks,
+    **carries part of it** when better than `critics` and worse than separate, else **is not
+    shown to carry it**."""
+    game, seeds = SUITES[CONTROL_ONE_CHANGE].games[0], SEEDS[CONTROL_ONE_CHANGE]
+    keys = list(CONTROL_ONE_CHANGE_CELLS)
+    cells = {(game, k): cells.get((game, k), []) for k in keys}
+    if lacking := incomplete(cells, {game: tuple(seeds)}, keys):
+        return not_drawn("The one change on Hopper-P's", lacking)
+    scores = {k: score_matrix(cells, [game], k, seeds, lambda r: r.summary["train_return"])
+              for k in keys}  # fmt: skip
+    change = keys[0]
+    lines = [
+        f"**The one change on {game}** (PPO 1e6 frames; seeds {seeds[0]}-{seeds[-1]}; final "
+        "training return; P resamples the runs, one task):",
+        "",
+        "| cell | | returns, seed by seed | mean | P(change > cell) | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    verdicts = {}
+    for key in keys:
+        x = scores[key][:, 0]
+        row = (
+            f"| `{key}` | {CONTROL_ONE_CHANGE_CELLS[key]} | {', '.join(f'{v:,.0f}' for v in x)} | "
+        )
+        row += f"{x.mean():,.0f} |"
+        if key == change:
+            lines.append(row + " - | - |")
+            continue
+        p = [improvement_across_games(scores[change], scores[key], b) for b in BOOTSTRAP_SEEDS]
+        verdicts[key] = verdict_of({"seeds": len(seeds), "p": p})
+        lines.append(f"{row} {p[0].text(3, False)} | **{verdicts[key]}** |")
+    if verdicts["dcrl-critics"] == "better" and verdicts["dcrl"] != "worse":
+        rule = "**`V(h)`'s weight on the shared trunk carries the gap here**"
+    elif verdicts["dcrl-critics"] == "better":
+        rule = "**`V(h)`'s weight on the shared trunk carries part of the gap here**"
+    else:
+        rule = "**`V(h)`'s weight on the shared trunk is not shown to carry the gap here**"
+    return "\n".join([*lines, "", f"{rule} (the page's rule)."])
+
+
 def verdict_of(row: dict) -> str:
     """The pre-registered verdict: ``P(layout > separate)`` against 0.5 at every bootstrap
     seed; ``-`` below :data:`MIN_SEEDS` seeds.
@@ -355,7 +421,12 @@ def table(found: list[dict]) -> str:
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     if args.doc and not args.todo:
-        for marker in ("trunks_learning", "trunks_one_change", "trunks_doorkey"):
+        for marker in (
+            "trunks_learning",
+            "trunks_one_change",
+            "trunks_doorkey",
+            CONTROL_ONE_CHANGE,
+        ):
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
     records = Path(args.records) if args.records else None
     found = rows(Path(args.out), records)
@@ -366,11 +437,13 @@ def main() -> None:
     text = table(found)
     one_change = "\n\n".join([one_change_reading(cells), beta0_reading(cells)])
     doorkey = doorkey_reading(*doorkey_cells(Path(args.out), records))
-    print(text, one_change, doorkey, sep="\n\n")
+    control = control_one_change_reading(control_one_change_cells(Path(args.out), records))
+    print(text, one_change, doorkey, control, sep="\n\n")
     if args.doc:
         write_block(Path(args.doc), "trunks_learning", text)
         write_block(Path(args.doc), "trunks_one_change", one_change)
         write_block(Path(args.doc), "trunks_doorkey", doorkey)
+        write_block(Path(args.doc), CONTROL_ONE_CHANGE, control)
 
 
 if __name__ == "__main__":

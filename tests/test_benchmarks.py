@@ -1815,6 +1815,56 @@ def test_the_trunks_one_change_reads_dcrl_all_at_half_the_value_weight_against_d
     assert found == {"beta": (0.0, 0.5)} and changed.trunks == "all"
 
 
+def test_the_hopper_one_change_reads_v_h_s_weight_against_critics_and_separate_networks():
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    from types import SimpleNamespace as Run
+
+    game, change = "Hopper-P-v5", suites.TRUNK_CONTROL_ONE_CHANGE
+
+    def cell(*returns):
+        return [Run(seed=s, summary={"train_return": r}) for s, r in enumerate(returns)]
+
+    def p_by_hand(x, y):  # P(X > Y) over every pair of runs, ties half
+        return sum((a > b) + 0.5 * (a == b) for a in x for b in y) / (len(x) * len(y))
+
+    separate, critics = (955.0, 1069.0, 1106.0), (688.0, 758.0, 899.0)
+    cases = [  # the change's returns -> the rule's sentence
+        ((1000.0, 1080.0, 1120.0), "carries the gap here"),  # above critics, among separate
+        ((930.0, 940.0, 950.0), "carries part of the gap here"),  # above critics, below separate
+        ((700.0, 800.0, 900.0), "is not shown to carry the gap here"),  # among critics
+    ]
+    for returns, sentence in cases:
+        cells = {(game, "dcrl"): cell(*separate), (game, "dcrl-critics"): cell(*critics),
+                 (game, change): cell(*returns)}  # fmt: skip
+        text = trunks.control_one_change_reading(cells)
+        assert text.splitlines()[-1] == (
+            f"**`V(h)`'s weight on the shared trunk {sentence}** (the page's rule)."
+        ), returns
+        for key, other in (("dcrl-critics", critics), ("dcrl", separate)):
+            [row] = [line for line in text.splitlines() if line.startswith(f"| `{key}` |")]
+            assert f"| {p_by_hand(returns, other):.3f} [" in row, (returns, row)
+    del cells[game, change]
+    assert trunks.control_one_change_reading(cells) == (
+        "The one change on Hopper-P's reading not yet drawn: 1 of its cells lack seeds, "
+        "3 runs in all."
+    )
+    # the run differs from trunks_control's DCRL `critics` only in V(h)'s weight, and the
+    # cells it is read against are those runs themselves
+    [run] = suites.runs_of("trunks_control_one_change", [game], [change], [0], 1_000_000, 3)
+    [base] = suites.runs_of("trunks_control", [game], ["dcrl-critics"], [0], 1_000_000, 3)
+    defaults = suites.SUITES["trunks_control_one_change"].defaults()
+    assert defaults == suites.SUITES["trunks_control"].defaults()
+    config = {**defaults, "total_frames": 1_000_000}
+    one, other = (r.config(config, Path("/tmp")) for r in (run, base))
+    assert _differences(one, other) == {"standard_critic_weight": (0.5, 1.0)}
+    assert one.trunks == "critics" and one.validate()
+    shared = suites.SHARED["trunks_control_one_change"]
+    assert shared == {
+        "dcrl": ("control", "dcrl"),
+        "dcrl-critics": ("trunks_control", "dcrl-critics"),
+    }
+
+
 def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_seeds(tmp_path):
     trunks, suites = benchmark("trunks"), benchmark("suites")
     from math import comb
@@ -1893,9 +1943,13 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     assert trunks.doorkey_reading(fresh, {}) == (
         "The seed count's reading not yet drawn: 1 of its cells lack seeds, 1 runs in all."
     )
-    # --todo lists its 60 runs after the study's, fresh seeds first
+    # --todo lists its 60 runs after the study's, fresh seeds first, then the Hopper-P change's
     lines = trunks.todo(tmp_path)
-    assert trunks.TODO[-1] == "trunks_doorkey" and lines[-1].startswith("--suite trunks_doorkey")
+    assert trunks.TODO[-2:] == ("trunks_doorkey", "trunks_control_one_change")
+    later = [line for line in lines if line.startswith("--suite trunks_control_one_change ")]
+    assert lines[-len(later) :] == later and lines[-len(later) - 1].startswith(
+        "--suite trunks_doorkey"
+    )
     ours = [line for line in lines if line.startswith("--suite trunks_doorkey ")]
     assert len(ours) == 3 * n and ours[0].endswith(f"--methods dcrl-all --seeds {fresh_seeds[0]}")
     assert [int(line.rsplit(" ", 1)[1]) for line in ours[::3]] == list(fresh_seeds)

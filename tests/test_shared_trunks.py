@@ -329,3 +329,58 @@ def test_a_critic_on_the_actors_trunk_needs_the_actor_to_record_and_a_synchronou
     with pytest.raises(ConfigError, match="--trunks all .* --collector async"):
         TrainConfig(env=ENV, algo="dcrl", trunks="all", collector="async").validate()
     TrainConfig(env=ENV, algo="dcrl", trunks="critics", collector="async").validate()
+
+
+def test_each_critics_weight_scales_its_own_term_and_its_share_of_the_trunks_gradient():
+    actor, critics, _, batch = rollout("critics")
+    plain = loss_of(actor, critics, critics)  # each critic at critic_coeff 0.5
+    weighted = loss_of(actor, critics, critics, critic_coeff={"oracle": 0.5, "standard": 0.125})
+    with torch.no_grad():
+        plain.value_estimator(batch)
+    a, b = plain(batch.clone()), weighted(batch.clone())
+    # each term is its critic's weight times the squared error: 0.5 and 0.125 of the same error
+    torch.testing.assert_close(b["loss_critic_oracle"], a["loss_critic_oracle"])
+    torch.testing.assert_close(b["loss_critic_standard"], a["loss_critic_standard"] / 4)
+    # on the shared trunk the two gradients add at those weights: computed term by term at
+    # the default weights, then mixed by hand
+    trunk = [p for m in critics.trunk for p in m.parameters()]
+    grad = lambda term: torch.autograd.grad(term, trunk, retain_graph=True)  # noqa: E731
+    orc, std = grad(a["loss_critic_oracle"]), grad(a["loss_critic_standard"])
+    mixed = grad(b["loss_critic_oracle"] + b["loss_critic_standard"])
+    for got, o, s in zip(mixed, orc, std, strict=True):
+        torch.testing.assert_close(got, o + s / 4, rtol=1e-5, atol=1e-8)
+    assert float(weighted.critic_coeff) == 1.0 and weighted.critic_weights == {
+        "oracle": 0.5,
+        "standard": 0.125,
+    }
+
+
+@pytest.mark.parametrize(
+    ("weights", "message"),
+    [
+        ({"oracle": 0.5, "standrd": 0.25}, "names the critic 'standrd'"),
+        ({"oracle": 0.5}, "'standard' has none"),
+        ({"oracle": 0.5, "standard": -1.0}, r"critic_coeff\['standard'\] must be a float >= 0"),
+    ],
+)
+def test_a_bad_mapping_of_critic_weights_is_named(weights, message):
+    actor, critics, _ = networks("critics", make_small_env(num_envs=1))
+    with pytest.raises(ValueError, match=message):
+        DualCriticLoss(actor, critics, critics, critic_coeff=weights)
+
+
+def test_the_standard_critic_weight_reaches_the_loss_and_is_refused_without_a_v_h_critic():
+    env = make_small_env(num_envs=1)
+    config = TrainConfig(env=ENV, algo="dcrl", trunks="critics", standard_critic_weight=0.5)
+    loss = build_agent(config.validate(), env).loss
+    assert loss.critic_weights == {"oracle": 0.5, "standard": 0.25}
+    assert float(loss.critic_coeff) == 1.0
+    recurrent = TrainConfig(env=ENV, algo="recurrent", standard_critic_weight=0.5).validate()
+    assert build_agent(recurrent, env).loss.critic_weights == {"standard": 0.25}
+    assert (
+        build_agent(TrainConfig(env=ENV, algo="dcrl").validate(), env).loss.critic_weights is None
+    )
+    with pytest.raises(ConfigError, match="--algo uaac has no V\\(h\\) critic"):
+        TrainConfig(env=ENV, algo="uaac", standard_critic_weight=0.5).validate()
+    with pytest.raises(ConfigError, match="--standard-critic-weight must be >= 0, got -1"):
+        TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=-1.0).validate()

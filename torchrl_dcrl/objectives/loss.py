@@ -8,6 +8,7 @@ class both derive from, takes ``objective="ppo"|"a2c"`` and keeps one loss term 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -41,6 +42,29 @@ def explained_variance(prediction: torch.Tensor, target: torch.Tensor) -> torch.
     """``1 - Var[target - prediction] / Var[target]`` over all entries (1 is a perfect critic)."""
     eps = torch.finfo(target.dtype).eps
     return 1 - (target - prediction).var(correction=0) / (target.var(correction=0) + eps)
+
+
+def _critic_weights(
+    weights: Mapping[str, float],
+    oracle: TensorDictModuleBase | None,
+    standard: TensorDictModuleBase | None,
+) -> dict[str, float]:
+    """``critic_coeff`` given as a mapping: one weight >= 0 per critic the loss has."""
+    present = [c for c, net in zip(CRITICS, (oracle, standard), strict=True) if net is not None]
+    for critic, weight in weights.items():
+        if critic not in present:
+            raise ValueError(
+                f"critic_coeff names the critic {critic!r}, but the loss's critics are "
+                f"{present} (one of {list(CRITICS)} with a network)"
+            )
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight >= 0:
+            raise ValueError(f"critic_coeff[{critic!r}] must be a float >= 0, got {weight!r}")
+    missing = [c for c in present if c not in weights]
+    if missing:
+        raise ValueError(
+            f"critic_coeff as a mapping needs a weight for every critic: {missing[0]!r} has none"
+        )
+    return {c: float(weights[c]) for c in present}
 
 
 class DualCriticLoss(LossModule):
@@ -83,7 +107,12 @@ class DualCriticLoss(LossModule):
         entropy_bonus: add the entropy term ``loss_entropy`` (``ClipPPOLoss``'s option).
         entropy_coeff: weight of the entropy bonus.
         critic_coeff: weight of each critic's loss; None is the default, 0.5 (the paper's
-            value coefficient; TorchRL's default is 1.0).
+            value coefficient; TorchRL's default is 1.0). A mapping ``{critic: weight}`` with
+            one entry per critic of the loss (``"oracle"``, ``"standard"``) weights each on
+            its own, as ``ClipPPOLoss`` takes a mapping of ``entropy_coeff`` per action head;
+            the buffer ``critic_coeff`` is then 1.0, a factor on every critic's weight that a
+            scheduler may still change. Where the critics share a trunk, the weights set the
+            two losses' mix in the trunk's gradient.
         loss_critic_type: ``"l2"`` (the paper's squared error; TorchRL's default is
             ``"smooth_l1"``), ``"l1"`` or ``"smooth_l1"``.
         clip_value: PPO's value clipping, as ``ClipPPOLoss``'s float ``clip_value``: each
@@ -195,7 +224,7 @@ class DualCriticLoss(LossModule):
         clip_epsilon: float | tuple[float, float] = 0.2,
         entropy_bonus: bool = True,
         entropy_coeff: float = 0.01,
-        critic_coeff: float | None = 0.5,
+        critic_coeff: float | Mapping[str, float] | None = 0.5,
         loss_critic_type: str = "l2",
         normalize_advantage: bool = False,
         reduction: str = "mean",
@@ -240,6 +269,12 @@ class DualCriticLoss(LossModule):
             raise ValueError(f"clip_epsilon's low bound must be < 1, got {bounds[0]}")
         if critic_coeff is None:
             critic_coeff = 0.5
+        critic_weights = None
+        if isinstance(critic_coeff, Mapping):
+            critic_weights, critic_coeff = (
+                _critic_weights(critic_coeff, oracle_critic_network, standard_critic_network),
+                1.0,
+            )
         if clip_value is not None and (isinstance(clip_value, bool) or not clip_value > 0):
             raise ValueError(f"clip_value must be a float > 0 or None, got {clip_value!r}")
         if min_sequence_length < 1:
@@ -274,6 +309,8 @@ class DualCriticLoss(LossModule):
             self.register_coeff_buffer("clip_epsilon", clip_epsilon)
         self.register_coeff_buffer("entropy_coeff", entropy_coeff)
         self.register_coeff_buffer("critic_coeff", critic_coeff)
+        #: each critic's own weight, a factor beside ``critic_coeff`` (None: 1 for each)
+        self.critic_weights = critic_weights
         if device is not None:
             for name, buffer in list(self.named_buffers(recurse=False)):
                 setattr(self, name, buffer.to(device))
@@ -498,6 +535,8 @@ class DualCriticLoss(LossModule):
             loss = torch.maximum(loss, distance_loss(target, clipped, self.loss_critic_type))
             clip_fraction = (moved.detach().abs() > self.clip_value).float().mean()
         loss = self.critic_coeff * loss
+        if self.critic_weights is not None:
+            loss = self.critic_weights[critic] * loss
         return loss, explained_variance(value.detach(), target), clip_fraction
 
     def entropy(self, dist: torch.distributions.Distribution) -> torch.Tensor:

@@ -55,6 +55,14 @@ CRITIC_KINDS = {
 }
 
 
+def _critic_coeff(config: TrainConfig, oracle, standard) -> float | dict[str, float]:
+    """``--critic-coeff``, or with ``--standard-critic-weight`` other than 1 each critic's own."""
+    if config.standard_critic_weight == 1:
+        return config.critic_coeff
+    weights = {"standard": config.critic_coeff * config.standard_critic_weight}
+    return weights | ({"oracle": config.critic_coeff} if oracle is not None else {})
+
+
 @dataclass
 class Agent:
     """The networks of one method, the policy to collect with, its loss and its schedules.
@@ -239,7 +247,7 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
         objective=config.objective,
         clip_epsilon=config.clip_epsilon,
         entropy_coeff=config.entropy_coeff,
-        critic_coeff=config.critic_coeff,
+        critic_coeff=_critic_coeff(config, oracle, standard),
         loss_critic_type="l2",
         normalize_advantage=config.normalize_advantage,
     )

@@ -155,6 +155,13 @@ class TrainConfig:
     )
     entropy_coeff: float = _help("entropy bonus weight", group=OPTIMIZATION, default=0.01)
     critic_coeff: float = _help("weight of each critic's loss", group=OPTIMIZATION, default=0.5)
+    standard_critic_weight: float = _help(
+        "V(h)'s loss at this multiple of --critic-coeff (1: every critic at --critic-coeff); "
+        "with --trunks critics or all it sets V(h)'s share of the shared trunk's gradient",
+        group=OPTIMIZATION,
+        identity=True,
+        default=1.0,
+    )
     epochs: int = _help("PPO epochs per batch", group=OPTIMIZATION, default=4)
     minibatch_size: int = _help("PPO minibatch size in frames", group=OPTIMIZATION, default=256)
     sequence_length: int = _help(
@@ -315,6 +322,18 @@ class TrainConfig:
                 f"--trunks {self.trunks} is for {_either(TRUNK_ALGORITHMS[self.trunks])}, not "
                 f"--algo {self.algo}: {TRUNK_REASONS[self.trunks]}"
             )
+        if not self.standard_critic_weight >= 0:
+            raise ConfigError(
+                f"--standard-critic-weight must be >= 0, got {self.standard_critic_weight}"
+            )
+        if self.standard_critic_weight != 1:
+            from torchrl_dcrl.training.agent import CRITIC_KINDS
+
+            if CRITIC_KINDS[self.algo][1] != "h":
+                raise ConfigError(
+                    f"--standard-critic-weight weights V(h)'s loss, and --algo {self.algo} has "
+                    "no V(h) critic"
+                )
         if self.state_dial:
             from torchrl_dcrl.envs.dials import make_dial
 
