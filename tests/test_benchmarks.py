@@ -1963,3 +1963,38 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
         assert (
             _differences(run.config(config, Path("/tmp")), there.config(config, Path("/tmp"))) == {}
         )
+
+
+def test_trunk_gradients_reads_each_critics_own_trunk_and_splits_a_shared_one_by_hand():
+    trunk_gradients = benchmark("trunk_gradients")
+    from tensordict.nn import TensorDictSequential
+
+    from torchrl_dcrl.training import TrainConfig
+    from torchrl_dcrl.training.agent import build_agent
+
+    env = "MiniGrid-DoorKey-5x5-v0"
+    separate = build_agent(TrainConfig(env=env, algo="dcrl").validate()).loss
+    for critic in (separate.oracle_critic_network, separate.standard_critic_network):
+        found = {id(p) for p in trunk_gradients.trunk_parameters(critic)}
+        # by hand: the encoder and the LSTM, the first two modules; not the state's or the head's
+        expected = {id(p) for m in critic.module[:2] for p in m.parameters()}
+        assert found == expected and len(found) < len(list(critic.parameters()))
+        assert isinstance(critic, TensorDictSequential)
+    # two terms on one trunk: the norms, V(h)'s share and the cosine of two known gradients
+    shared = build_agent(TrainConfig(env=env, algo="dcrl", trunks="critics").validate()).loss
+    params = trunk_gradients.trunk_parameters(shared.oracle_critic_network)
+    first, second = params[0], params[1]
+    out = {
+        "loss_critic_oracle": 3.0 * first.sum(),  # gradient 3 on every entry of the first
+        "loss_critic_standard": 4.0 * second.sum(),  # 4 on the second: orthogonal to it
+    }
+    split = trunk_gradients.gradient_split(out, shared)
+    n1, n2 = first.numel() ** 0.5 * 3.0, second.numel() ** 0.5 * 4.0
+    assert split["norm_oracle"] == pytest.approx(n1) and split["norm_standard"] == pytest.approx(n2)
+    assert split["share_standard"] == pytest.approx(n2 / (n1 + n2))
+    assert split["cosine"] == pytest.approx(0.0, abs=1e-6)
+    # separate trunks: no cosine
+    out = {"loss_critic_oracle": sum(p.sum() for p in trunk_gradients.trunk_parameters(
+        separate.oracle_critic_network)), "loss_critic_standard": sum(p.sum() for p in
+        trunk_gradients.trunk_parameters(separate.standard_critic_network))}  # fmt: skip
+    assert math.isnan(trunk_gradients.gradient_split(out, separate)["cosine"])
