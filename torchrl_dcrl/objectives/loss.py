@@ -781,7 +781,8 @@ class DualCriticPPOLoss(_OneObjectiveLoss):
         clip_epsilon (float or (float, float)): the ratio clip, 0.2.
         entropy_bonus (bool): add ``loss_entropy``.
         entropy_coeff (float): 0.01.
-        critic_coeff (float or None): 0.5 (None: the same).
+        critic_coeff (float, mapping or None): 0.5 (None: the same); a mapping
+            ``{"oracle": w, "standard": w}`` weights each critic on its own.
         loss_critic_type (str): ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
         normalize_advantage (bool): standardize the dual advantage over the batch.
         clip_value (float or None): PPO's value clip per critic.
