@@ -309,8 +309,8 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
 #: the one change on Hopper-P: its suite, and the cells its reading compares (the change first)
 CONTROL_ONE_CHANGE = "trunks_control_one_change"
 CONTROL_ONE_CHANGE_CELLS = {
-    TRUNK_CONTROL_ONE_CHANGE: "`critics`, `V(h)`'s loss at 0.25",
-    "dcrl-critics": "`critics`, both losses at 0.5",
+    TRUNK_CONTROL_ONE_CHANGE: "`critics`, `V(h)`'s loss at half `V(h, s)`'s weight",
+    "dcrl-critics": "`critics`, both losses at one weight",
     "dcrl": "separate networks",
 }
 
