@@ -385,6 +385,10 @@ TRUNK_BETA0 = "dcrl-all-beta0"
 TRUNK_CONTROL_ONE_CHANGE = "dcrl-critics-vh0.5"
 #: the seed count's fresh seeds (docs/results/trunks.md): seeds 0-4 formed its question
 TRUNK_FRESH_SEEDS = tuple(range(5, 25))
+#: the third one change on DoorKey-5x5: DCRL `all` with V(h)'s head detached from the trunk,
+#: at seeds fresh again (the seed count's 5-24 formed its question)
+TRUNK_DETACHED = "dcrl-all-detached"
+TRUNK_DETACH_SEEDS = tuple(range(25, 45))
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -551,6 +555,19 @@ SUITES = {
                 "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
                 "uaac-all": TRUNK_LAYOUTS["uaac-all"],
                 TRUNK_BETA0: {**TRUNK_LAYOUTS["dcrl-all"], "beta": 0.0},
+            }
+        ),
+    ),
+    # the third one change on DoorKey-5x5 (docs/results/trunks.md): DCRL `all` with and without
+    # V(h)'s head detached from the shared trunk, at seeds of their own
+    "trunks_doorkey_detach": Suite(
+        a2c_defaults,
+        100_000,
+        ["MiniGrid-DoorKey-5x5-v0"],
+        image_only(
+            {
+                "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
+                TRUNK_DETACHED: {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True},
             }
         ),
     ),

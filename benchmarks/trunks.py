@@ -33,6 +33,8 @@ from suites import (
     SUITES,
     TRUNK_BETA0,
     TRUNK_CONTROL_ONE_CHANGE,
+    TRUNK_DETACH_SEEDS,
+    TRUNK_DETACHED,
     TRUNK_FRESH_SEEDS,
     TRUNK_LAYOUTS,
     TRUNK_ONE_CHANGE,
@@ -55,10 +57,11 @@ SEEDS = {
     "trunks_pays": range(3),
     "trunks_doorkey": TRUNK_FRESH_SEEDS,
     "trunks_control_one_change": range(3),
+    "trunks_doorkey_detach": TRUNK_DETACH_SEEDS,
 }
-#: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5 and
-#: the one change on Hopper-P
-TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change")
+#: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5, the
+#: one change on Hopper-P and the third on DoorKey-5x5
+TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change", "trunks_doorkey_detach")
 
 
 def separate_of(layout: str) -> str:
@@ -306,6 +309,73 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
     return "\n".join(lines)
 
 
+def detach_reading(cells, earlier: dict) -> str:
+    """The page's third one change on DoorKey-5x5, at :data:`suites.TRUNK_DETACH_SEEDS`: test C,
+    DCRL `all` with ``V(h)``'s head detached learns more often than DCRL `all`, a one-sided
+    Fisher exact test on the counts at :data:`DOORKEY_ALPHA` (a run with no return does not
+    learn), each rate with its Wilson interval; UAAC `all`'s rate at the seed count's seeds
+    (``earlier``, the ``trunks_doorkey`` cells) is shown beside them, not tested."""
+    game, seeds, keys = ONE_CHANGE_GAME, TRUNK_DETACH_SEEDS, [TRUNK_DETACHED, "dcrl-all"]
+    cells = {(game, k): cells.get((game, k), []) for k in keys}
+    if lacking := incomplete(cells, {game: seeds}, keys):
+        return not_drawn("The third one change's", lacking)
+    what = {TRUNK_DETACHED: "DCRL `all`, `V(h)`'s head detached", "dcrl-all": "DCRL `all`"}
+    lines = [
+        f"**The third one change on {game}** (A2C 1e5 frames; seeds {seeds[0]}-{seeds[-1]}, "
+        f"fresh; a seed learns when its final training return is at least {SPLIT}):",
+        "",
+        f"| cell | | learns, seeds {seeds[0]}-{seeds[-1]} | its 95 % Wilson interval | mean "
+        "final training return |",
+        "|---|---|---|---|---|",
+    ]
+    learn = {}
+    for key in keys:
+        runs = np.array([r.summary["train_return"] for r in cells[game, key] if r.seed in seeds])
+        learn[key] = k = int((runs >= SPLIT).sum())  # NaN is not >= SPLIT: not learning
+        interval = binomtest(k, len(runs)).proportion_ci(0.95, method="wilson")
+        lines.append(
+            f"| `{key}` | {what[key]} | {k}/{len(runs)} | [{interval.low:.2f}, "
+            f"{interval.high:.2f}] | {np.nanmean(runs):.3f} |"
+        )
+    uaac = [r.summary["train_return"] for r in earlier.get((game, "uaac-all"), [])
+            if r.seed in TRUNK_FRESH_SEEDS]  # fmt: skip
+    if uaac:
+        fresh = f"{TRUNK_FRESH_SEEDS[0]}-{TRUNK_FRESH_SEEDS[-1]}"
+        lines.append(
+            f"| `uaac-all` | UAAC `all`, seeds {fresh} (the seed count's; not tested) | "
+            f"{sum(v >= SPLIT for v in uaac)}/{len(uaac)} | - | {np.nanmean(uaac):.3f} |"
+        )
+    n = len(seeds)
+
+    def greater(a: int, b: int) -> float:  # one-sided: a of n learn more often than b of n
+        return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)
+
+    k = learn[TRUNK_DETACHED]
+    p = greater(k, learn["dcrl-all"])
+    said = "rejects" if p < DOORKEY_ALPHA else "does not reject"
+    if p >= DOORKEY_ALPHA and greater(k, 0) >= DOORKEY_ALPHA:
+        said += f" (`{TRUNK_DETACHED}` learns on {k} of {n}: it could not have rejected)"
+    verdict = (
+        "**`V(h)`'s gradient on the shared trunk lowers the rate**"
+        if p < DOORKEY_ALPHA
+        else f"**`V(h)`'s gradient is not shown to lower the rate at {n} seeds**"
+    )
+    test = (
+        f"Test C, the detached head learns more often: one-sided Fisher p = {p:.2g}; at "
+        f"{DOORKEY_ALPHA} it {said}."
+    )
+    return "\n".join([*lines, "", test, "", f"{verdict} (the page's rule)."])
+
+
+def detach_cells(out: Path, records: Path | None = None) -> tuple[dict, dict]:
+    """The third one change's runs (``trunks_doorkey_detach``) and the seed count's
+    (``trunks_doorkey``, for UAAC `all`'s rate), each restored from ``records`` first."""
+    return (
+        _game_cells(out, records, [("trunks_doorkey_detach", ["dcrl-all", TRUNK_DETACHED])]),
+        _game_cells(out, records, [("trunks_doorkey", ["uaac-all"])]),
+    )
+
+
 #: the one change on Hopper-P: its suite, and the cells its reading compares (the change first)
 CONTROL_ONE_CHANGE = "trunks_control_one_change"
 CONTROL_ONE_CHANGE_CELLS = {
@@ -420,30 +490,28 @@ def table(found: list[dict]) -> str:
 
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
+    markers = ("trunks_learning", "trunks_one_change", "trunks_doorkey", CONTROL_ONE_CHANGE,
+               "trunks_doorkey_detach")  # fmt: skip
     if args.doc and not args.todo:
-        for marker in (
-            "trunks_learning",
-            "trunks_one_change",
-            "trunks_doorkey",
-            CONTROL_ONE_CHANGE,
-        ):
+        for marker in markers:
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
     records = Path(args.records) if args.records else None
     found = rows(Path(args.out), records)
     if args.todo:
         print("\n".join(todo(Path(args.out))))
         return
-    cells = one_change_cells(Path(args.out), records)
-    text = table(found)
-    one_change = "\n\n".join([one_change_reading(cells), beta0_reading(cells)])
-    doorkey = doorkey_reading(*doorkey_cells(Path(args.out), records))
-    control = control_one_change_reading(control_one_change_cells(Path(args.out), records))
-    print(text, one_change, doorkey, control, sep="\n\n")
+    out, cells = Path(args.out), one_change_cells(Path(args.out), records)
+    blocks = [
+        table(found),
+        "\n\n".join([one_change_reading(cells), beta0_reading(cells)]),
+        doorkey_reading(*doorkey_cells(out, records)),
+        control_one_change_reading(control_one_change_cells(out, records)),
+        detach_reading(*detach_cells(out, records)),
+    ]
+    print(*blocks, sep="\n\n")
     if args.doc:
-        write_block(Path(args.doc), "trunks_learning", text)
-        write_block(Path(args.doc), "trunks_one_change", one_change)
-        write_block(Path(args.doc), "trunks_doorkey", doorkey)
-        write_block(Path(args.doc), CONTROL_ONE_CHANGE, control)
+        for marker, text in zip(markers, blocks, strict=True):
+            write_block(Path(args.doc), marker, text)
 
 
 if __name__ == "__main__":

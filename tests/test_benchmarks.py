@@ -1943,12 +1943,13 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     assert trunks.doorkey_reading(fresh, {}) == (
         "The seed count's reading not yet drawn: 1 of its cells lack seeds, 1 runs in all."
     )
-    # --todo lists its 60 runs after the study's, fresh seeds first, then the Hopper-P change's
+    # --todo lists its 60 runs after the study's, fresh seeds first, then the later changes'
     lines = trunks.todo(tmp_path)
-    assert trunks.TODO[-2:] == ("trunks_doorkey", "trunks_control_one_change")
-    later = [line for line in lines if line.startswith("--suite trunks_control_one_change ")]
+    later_suites = ("trunks_control_one_change", "trunks_doorkey_detach")
+    assert trunks.TODO[-3:] == ("trunks_doorkey", *later_suites)
+    later = [line for line in lines if line.split()[1] in later_suites]
     assert lines[-len(later) :] == later and lines[-len(later) - 1].startswith(
-        "--suite trunks_doorkey"
+        "--suite trunks_doorkey "
     )
     ours = [line for line in lines if line.startswith("--suite trunks_doorkey ")]
     assert len(ours) == 3 * n and ours[0].endswith(f"--methods dcrl-all --seeds {fresh_seeds[0]}")
@@ -1998,3 +1999,59 @@ def test_trunk_gradients_reads_each_critics_own_trunk_and_splits_a_shared_one_by
         separate.oracle_critic_network)), "loss_critic_standard": sum(p.sum() for p in
         trunk_gradients.trunk_parameters(separate.standard_critic_network))}  # fmt: skip
     assert math.isnan(trunk_gradients.gradient_split(out, separate)["cosine"])
+
+
+def test_the_third_doorkey_change_tests_the_detached_head_by_fisher_on_seeds_of_its_own():
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    from math import comb
+    from types import SimpleNamespace as Run
+
+    game, detached, seeds = trunks.ONE_CHANGE_GAME, suites.TRUNK_DETACHED, suites.TRUNK_DETACH_SEEDS
+    n = len(seeds)
+    assert set(seeds).isdisjoint(suites.TRUNK_FRESH_SEEDS) and n == 20
+
+    def cell(learn: int, seeds=seeds):  # the first `learn` seeds end at 0.9, the others at 0.05
+        return [Run(seed=s, summary={"train_return": 0.9 if i < learn else 0.05})
+                for i, s in enumerate(seeds)]  # fmt: skip
+
+    def fisher_greater(a: int, b: int) -> float:  # by hand: the hypergeometric upper tail
+        total = a + b
+        return sum(comb(n, x) * comb(n, total - x) for x in range(a, min(n, total) + 1)) / comb(
+            2 * n, total
+        )
+
+    earlier = {(game, "uaac-all"): cell(16, suites.TRUNK_FRESH_SEEDS)}
+    text = trunks.detach_reading({(game, detached): cell(9), (game, "dcrl-all"): cell(2)}, earlier)
+    p = fisher_greater(9, 2)
+    assert 0.01 < p < 0.05
+    assert f"one-sided Fisher p = {p:.2g}; at 0.05 it rejects." in text
+    assert text.endswith(
+        "**`V(h)`'s gradient on the shared trunk lowers the rate** (the page's rule)."
+    )
+    assert f"| `{detached}` | DCRL `all`, `V(h)`'s head detached | 9/20 |" in text
+    assert "| `uaac-all` | UAAC `all`, seeds 5-24 (the seed count's; not tested) | 16/20 |" in text
+    # 6 against 2 is not enough (p about 0.12); 4 of 20 could not have rejected at all
+    text = trunks.detach_reading({(game, detached): cell(6), (game, "dcrl-all"): cell(2)}, {})
+    assert fisher_greater(6, 2) > 0.05 and "could not have" not in text
+    assert text.endswith(
+        "**`V(h)`'s gradient is not shown to lower the rate at 20 seeds** (the page's rule)."
+    )
+    text = trunks.detach_reading({(game, detached): cell(4), (game, "dcrl-all"): cell(0)}, {})
+    assert f"(`{detached}` learns on 4 of 20: it could not have rejected)" in text
+    # a run with no return does not learn; a missing seed: not drawn
+    runs = cell(9)
+    runs[0].summary["train_return"] = float("nan")
+    text = trunks.detach_reading({(game, detached): runs, (game, "dcrl-all"): cell(2)}, {})
+    assert "| 8/20 |" in text
+    assert trunks.detach_reading({(game, detached): cell(9)[:-1]}, {}) == (
+        "The third one change's reading not yet drawn: 2 of its cells lack seeds, 21 runs in all."
+    )
+    # the detached run differs from the seed count's DCRL `all` only in the detach
+    [run] = suites.runs_of("trunks_doorkey_detach", [game], [detached], [25], 100_000, 3)
+    [base] = suites.runs_of("trunks_doorkey", [game], ["dcrl-all"], [25], 100_000, 3)
+    defaults = suites.SUITES["trunks_doorkey_detach"].defaults()
+    assert defaults == suites.SUITES["trunks_doorkey"].defaults()
+    config = {**defaults, "total_frames": 100_000}
+    one, other = (r.config(config, Path("/tmp")) for r in (run, base))
+    assert _differences(one, other) == {"detach_standard_head": (True, False)}
+    assert one.validate().trunks == "all"

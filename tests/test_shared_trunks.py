@@ -20,6 +20,7 @@ from torchrl_dcrl.modules import (
     observation_keys,
     recurrent_primers,
 )
+from torchrl_dcrl.modules.shared import Detached
 from torchrl_dcrl.training import TrainConfig
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.config import ConfigError
@@ -38,22 +39,23 @@ def make_small_env(num_envs=4, seed=0):
     return make_env(ENV, num_envs=num_envs, agent_view_size=3, seed=seed, max_episode_steps=12)
 
 
-def networks(trunks, env, seed=0):
-    """``(actor, oracle, standard)`` of DCRL in the layout ``trunks``."""
+def networks(trunks, env, seed=0, detach=False):
+    """``(actor, oracle, standard)`` of DCRL in the layout ``trunks`` (``V(h)``'s head
+    detached from the trunk with ``detach``)."""
     torch.manual_seed(seed)
     spec, keys = env.observation_spec, observation_keys(env)
     if trunks == "all":
-        actor, critic = make_actor_critic(spec, env.action_spec, keys)
+        actor, critic = make_actor_critic(spec, env.action_spec, keys, detach_standard=detach)
         return actor, critic, critic
     actor = make_actor(spec, env.action_spec, keys)
-    critics = make_dual_critic(spec, keys)
+    critics = make_dual_critic(spec, keys, detach_standard=detach)
     return actor, critics, critics
 
 
-def rollout(trunks, steps=24, seed=0):
+def rollout(trunks, steps=24, seed=0, detach=False):
     """A real ``[envs, T]`` batch of DCRL's networks in ``trunks``, states recorded."""
     env = make_small_env(seed=seed)
-    actor, oracle, standard = networks(trunks, env, seed)
+    actor, oracle, standard = networks(trunks, env, seed, detach)
     env.append_transform(recurrent_primers(actor))
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         batch = env.rollout(steps, actor, break_when_any_done=False)
@@ -384,3 +386,36 @@ def test_the_standard_critic_weight_reaches_the_loss_and_is_refused_without_a_v_
         TrainConfig(env=ENV, algo="uaac", standard_critic_weight=0.5).validate()
     with pytest.raises(ConfigError, match="--standard-critic-weight must be >= 0, got -1"):
         TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=-1.0).validate()
+
+
+@pytest.mark.parametrize("trunks", ["critics", "all"])
+def test_a_detached_v_h_head_keeps_its_loss_off_the_trunk_and_changes_no_value(trunks):
+    actor, critic, _, batch = rollout(trunks, detach=True)
+    plain_actor, plain, _ = networks(trunks, make_small_env(), detach=False)
+    # the same weights at one seed: the detach draws no random number and holds no parameter
+    for (name, p), (other, q) in zip(
+        critic.named_parameters(), plain.named_parameters(), strict=True
+    ):
+        assert torch.equal(p, q), (name, other)
+    loss, plain_loss = loss_of(actor, critic, critic), loss_of(plain_actor, plain, plain)
+    with torch.no_grad():
+        loss.value_estimator(batch)
+    out, plain_out = loss(batch.clone()), plain_loss(batch.clone())
+    for term in ("loss_critic_oracle", "loss_critic_standard", "loss_objective"):
+        torch.testing.assert_close(out[term], plain_out[term])
+    parts = _parts(trunks, actor, critic)
+    assert _reached(parts, out["loss_critic_standard"]) == {"standard"}  # the head alone
+    assert _reached(parts, out["loss_critic_oracle"]) == {"trunk", "oracle"}
+    if trunks == "all":
+        assert _reached(parts, out["loss_objective"] + out["loss_entropy"]) == {"trunk", "policy"}
+
+
+def test_detaching_v_h_is_refused_where_there_is_no_shared_trunk_or_no_v_h():
+    env = make_small_env(num_envs=1)
+    config = TrainConfig(env=ENV, algo="dcrl", trunks="all", detach_standard_head=True)
+    loss = build_agent(config.validate(), env).loss
+    head = loss.standard_critic_network.head("standard_value")
+    assert isinstance(head.module[0], Detached)
+    for algo, trunks in (("dcrl", "separate"), ("uaac", "all")):
+        with pytest.raises(ConfigError, match=f"got --trunks {trunks}, --algo {algo}"):
+            TrainConfig(env=ENV, algo=algo, trunks=trunks, detach_standard_head=True).validate()

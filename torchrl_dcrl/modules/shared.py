@@ -22,8 +22,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import torch
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from tensordict.utils import NestedKey
+from torch import nn
 from torchrl.data import Composite, TensorSpec
 from torchrl.modules import ProbabilisticActor
 
@@ -119,6 +121,13 @@ class SharedTrunk(TensorDictSequential):
         return all(id(m) in inside for m in self.trunk)
 
 
+class Detached(nn.Module):
+    """The identity, detached: what follows it reads the input but sends no gradient back."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.detach()
+
+
 def _heads(
     kinds: Sequence[str],
     features: str,
@@ -128,6 +137,7 @@ def _heads(
     encoder: Mapping[str, Any] | None,
     state_key: NestedKey,
     name: str,
+    detach_standard: bool = False,
 ) -> dict[str, TensorDictModuleBase]:
     unknown = [k for k in kinds if k not in HEAD_KINDS]
     if unknown or not kinds or len(set(kinds)) != len(kinds):
@@ -138,7 +148,10 @@ def _heads(
             continue
         value_key = f"{kind}_value"
         if kind == "standard":  # V(h): the trunk's features alone
-            heads[value_key] = TensorDictModule(value_head(hidden), [features], [value_key])
+            head = value_head(hidden)  # drawn first either way: the same weights at one seed
+            if detach_standard:  # its loss trains the head alone, not the trunk
+                head = nn.Sequential(Detached(), head)
+            heads[value_key] = TensorDictModule(head, [features], [value_key])
             continue
         heads[value_key] = TensorDictSequential(
             *oracle_head(
@@ -166,13 +179,16 @@ def make_dual_critic(
     memory: str = "lstm",
     state_key: NestedKey = STATE_KEY,
     privileged_keys: Sequence[NestedKey] = (STATE_KEY,),
+    detach_standard: bool = False,
 ) -> SharedTrunk:
     """``V(h, s)`` and ``V(h)`` on one history trunk (``--trunks critics``).
 
     The trunk is the networks' usual encoder and LSTM (:func:`history_modules`), its states
     under ``<name>_h`` / ``<name>_c``; ``V(h)``'s head reads its features alone, ``V(h, s)``'s
     the features beside an embedding of ``state_key``. The state enters the oracle head only,
-    so ``V(h)`` still reads the history alone, but the trunk is trained by both critics' losses.
+    so ``V(h)`` still reads the history alone, but the trunk is trained by both critics' losses;
+    with ``detach_standard`` ``V(h)``'s head reads the features detached, so its loss trains the
+    head alone and the trunk is ``V(h, s)``'s (a diagnosis: ``--detach-standard-head``).
 
     Raises:
         ValueError: one of ``observation_keys`` is a privileged key.
@@ -194,7 +210,7 @@ def make_dual_critic(
     trunk = history_modules(name, specs, embedding, hidden, encoder, memory)
     heads = _heads(
         HEAD_KINDS, f"{name}_features", observation_spec, hidden, embedding, encoder,
-        state_key, name,
+        state_key, name, detach_standard,
     )  # fmt: skip
     return SharedTrunk(trunk, heads)
 
@@ -212,6 +228,7 @@ def make_actor_critic(
     memory: str = "lstm",
     state_key: NestedKey = STATE_KEY,
     privileged_keys: Sequence[NestedKey] = (STATE_KEY,),
+    detach_standard: bool = False,
 ) -> tuple[ProbabilisticActor, SharedTrunk]:
     """The actor and the critics on the actor's trunk (``--trunks all``).
 
@@ -220,7 +237,9 @@ def make_actor_critic(
     of ``critics``: ``"oracle"`` ``V(h, s)`` (the state embedded and concatenated to the
     features, in that head alone) and ``"standard"`` ``V(h)``. DCRL takes both, UAAC
     ``("oracle",)``, the recurrent baseline ``("standard",)`` (torch-ac's shared network).
-    The recurrent state is the actor's (``<name>_h``), recorded by the collector.
+    The recurrent state is the actor's (``<name>_h``), recorded by the collector. With
+    ``detach_standard`` ``V(h)``'s head reads the features detached: its loss trains the head
+    alone, and the trunk is trained by the policy and the other critic.
 
     Returns:
         ``(actor, critic)``: pass the critic in each slot it fills,
@@ -247,6 +266,6 @@ def make_actor_critic(
     )
     heads = _heads(
         critics, f"{name}_features", observation_spec, hidden, embedding, encoder, state_key,
-        name,
+        name, detach_standard,
     )  # fmt: skip
     return actor, SharedTrunk(trunk, heads, actor_trunk=True)

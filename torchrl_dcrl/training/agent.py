@@ -225,13 +225,14 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     critics = (spec, keys, hidden, encoder, memory, privileged, state_key)
     if config.trunks == "critics":  # V(h, s) and V(h) as two heads of one trunk
         oracle = standard = make_dual_critic(
-            spec, keys, state_key=state_key, privileged_keys=privileged, **shared
-        )
+            spec, keys, state_key=state_key, privileged_keys=privileged,
+            detach_standard=config.detach_standard_head, **shared,
+        )  # fmt: skip
     elif config.trunks == "all":  # the critics' heads on the actor's trunk
         slots = [s for s, kind in zip(CRITICS, (oracle_kind, standard_kind), strict=True) if kind]
         actor, critic = make_actor_critic(
             spec, env.action_spec, keys, critics=slots, state_key=state_key,
-            privileged_keys=privileged, **shared,
+            privileged_keys=privileged, detach_standard=config.detach_standard_head, **shared,
         )  # fmt: skip
         oracle = critic if oracle_kind else None
         standard = critic if standard_kind else None

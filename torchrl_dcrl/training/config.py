@@ -155,6 +155,13 @@ class TrainConfig:
     )
     entropy_coeff: float = _help("entropy bonus weight", group=OPTIMIZATION, default=0.01)
     critic_coeff: float = _help("weight of each critic's loss", group=OPTIMIZATION, default=0.5)
+    detach_standard_head: bool = _help(
+        "V(h)'s head reads the shared trunk's features detached: its loss trains the head "
+        "alone, not the trunk (with --trunks critics or all; a diagnosis)",
+        group=METHOD,
+        identity=True,
+        default=False,
+    )
     standard_critic_weight: float = _help(
         "V(h)'s loss at this multiple of --critic-coeff (1: every critic at --critic-coeff); "
         "with --trunks critics or all it sets V(h)'s share of the shared trunk's gradient",
@@ -326,14 +333,19 @@ class TrainConfig:
             raise ConfigError(
                 f"--standard-critic-weight must be >= 0, got {self.standard_critic_weight}"
             )
-        if self.standard_critic_weight != 1:
-            from torchrl_dcrl.training.agent import CRITIC_KINDS
-
-            if CRITIC_KINDS[self.algo][1] != "h":
-                raise ConfigError(
-                    f"--standard-critic-weight weights V(h)'s loss, and --algo {self.algo} has "
-                    "no V(h) critic"
-                )
+        if self.standard_critic_weight != 1 and not _has_standard_critic(self.algo):
+            raise ConfigError(
+                f"--standard-critic-weight weights V(h)'s loss, and --algo {self.algo} has no "
+                "V(h) critic"
+            )
+        if self.detach_standard_head and (
+            self.trunks == "separate" or not _has_standard_critic(self.algo)
+        ):
+            raise ConfigError(
+                "--detach-standard-head keeps V(h)'s loss off a shared trunk: it needs --trunks "
+                f"critics or all and a method with V(h) (got --trunks {self.trunks}, --algo "
+                f"{self.algo})"
+            )
         if self.state_dial:
             from torchrl_dcrl.envs.dials import make_dial
 
@@ -428,6 +440,13 @@ def flag(name: str) -> str:
 def settings() -> list[dataclasses.Field]:
     """The fields of :class:`TrainConfig` that are settings (flags), in order."""
     return [f for f in fields(TrainConfig) if f.metadata.get("cli", True)]
+
+
+def _has_standard_critic(algo: str) -> bool:
+    """Whether ``algo`` trains a ``V(h)`` critic (``agent.CRITIC_KINDS``)."""
+    from torchrl_dcrl.training.agent import CRITIC_KINDS
+
+    return CRITIC_KINDS[algo][1] == "h"
 
 
 def identity_fields() -> tuple[str, ...]:
