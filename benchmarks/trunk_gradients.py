@@ -112,11 +112,15 @@ def main() -> None:
     argv = sys.argv[1:]
     split = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:split])
+    if args.every < 1:
+        parser.error(f"--every must be >= 1, got {args.every}")
     config = parse_args(argv[split + 1 :], RECIPES[args.recipe](), prog="trunk_gradients.py")
     run = setup(config)
     loss = run.agent.loss
     if loss.oracle_critic_network is None or loss.standard_critic_network is None:
-        parser.error("the probe needs both critics: --algo dcrl (or dcrl_noclip)")
+        parser.error(
+            f"the probe needs both critics (--algo dcrl or dcrl_noclip), got {config.algo}"
+        )
     rows: list[dict] = []
     probing = {"frames": None}
     forward = loss.forward
@@ -145,6 +149,9 @@ def main() -> None:
         state.wall_s = time.perf_counter() - start  # the probes' time included
         log_update(run.logger, metrics, state.frames, state.wall_s, returns, lengths)
     summary = finish(run)
+    if not rows:
+        print(f"nothing probed (no update ran); train return {summary['train_return']:.1f}")
+        return
     with open(Path(run.log_dir) / "trunk_gradients.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -330,7 +330,8 @@ def detach_reading(cells, earlier: dict) -> str:
     ]
     learn = {}
     for key in keys:
-        runs = np.array([r.summary["train_return"] for r in cells[game, key] if r.seed in seeds])
+        by_seed = {r.seed: r.summary["train_return"] for r in cells[game, key] if r.seed in seeds}
+        runs = np.array(list(by_seed.values()))  # one run a seed, whatever the list repeats
         learn[key] = k = int((runs >= SPLIT).sum())  # NaN is not >= SPLIT: not learning
         interval = binomtest(k, len(runs)).proportion_ci(0.95, method="wilson")
         lines.append(
@@ -345,7 +346,7 @@ def detach_reading(cells, earlier: dict) -> str:
             f"| `uaac-all` | UAAC `all`, seeds {fresh} (the seed count's; not tested) | "
             f"{sum(v >= SPLIT for v in uaac)}/{len(uaac)} | - | {np.nanmean(uaac):.3f} |"
         )
-    n = len(seeds)
+    n = len(seeds)  # each cell has one run of each of these seeds (incomplete() checked)
 
     def greater(a: int, b: int) -> float:  # one-sided: a of n learn more often than b of n
         return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)

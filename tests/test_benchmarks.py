@@ -1858,11 +1858,15 @@ def test_the_hopper_one_change_reads_v_h_s_weight_against_critics_and_separate_n
     one, other = (r.config(config, Path("/tmp")) for r in (run, base))
     assert _differences(one, other) == {"standard_critic_weight": (0.5, 1.0)}
     assert one.trunks == "critics" and one.validate()
-    shared = suites.SHARED["trunks_control_one_change"]
-    assert shared == {
-        "dcrl": ("control", "dcrl"),
-        "dcrl-critics": ("trunks_control", "dcrl-critics"),
-    }
+    # ... and the cells it is read against are those suites' own runs, found where they live
+    records = benchmark("records")
+    out = Path("/tmp")
+    where = lambda suite, m: records.cell_dir(out, suite, game, m, 1_000_000, 3)  # noqa: E731
+    assert where("trunks_control_one_change", "dcrl-critics") == where(
+        "trunks_control", "dcrl-critics"
+    )
+    assert where("trunks_control_one_change", "dcrl") == where("control", "dcrl")
+    assert where("trunks_control_one_change", change).parts[-3] == "trunks_control_one_change"
 
 
 def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_seeds(tmp_path):
@@ -1999,6 +2003,29 @@ def test_trunk_gradients_reads_each_critics_own_trunk_and_splits_a_shared_one_by
         separate.oracle_critic_network)), "loss_critic_standard": sum(p.sum() for p in
         trunk_gradients.trunk_parameters(separate.standard_critic_network))}  # fmt: skip
     assert math.isnan(trunk_gradients.gradient_split(out, separate)["cosine"])
+    # the probe leaves the update's own gradients as they would be without it
+    import torch
+
+    params = list(shared.parameters())
+
+    def grads_after_backward(probe: bool) -> list:
+        for p in params:
+            p.grad = None
+        out = {
+            "loss_critic_oracle": (params[0] ** 2).sum(),
+            "loss_critic_standard": params[1].sum() ** 2,
+        }
+        if probe:
+            trunk_gradients.gradient_split(out, shared)
+        sum(out.values()).backward()
+        return [None if p.grad is None else p.grad.clone() for p in params]
+
+    for with_probe, without in zip(
+        grads_after_backward(True), grads_after_backward(False), strict=True
+    ):
+        assert (with_probe is None) == (without is None)
+        if with_probe is not None:
+            assert torch.equal(with_probe, without)
 
 
 def test_the_third_doorkey_change_tests_the_detached_head_by_fisher_on_seeds_of_its_own():

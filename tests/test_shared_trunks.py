@@ -362,7 +362,9 @@ def test_each_critics_weight_scales_its_own_term_and_its_share_of_the_trunks_gra
     [
         ({"oracle": 0.5, "standrd": 0.25}, "names the critic 'standrd'"),
         ({"oracle": 0.5}, "'standard' has none"),
-        ({"oracle": 0.5, "standard": -1.0}, r"critic_coeff\['standard'\] must be a float >= 0"),
+        ({"oracle": 0.5, "standard": -1.0}, r"critic_coeff\['standard'\] must be a finite"),
+        ({"oracle": float("inf"), "standard": 0.5}, r"critic_coeff\['oracle'\] must be a finite"),
+        ({"oracle": "half", "standard": 0.5}, r"got 'half'"),
     ],
 )
 def test_a_bad_mapping_of_critic_weights_is_named(weights, message):
@@ -384,8 +386,24 @@ def test_the_standard_critic_weight_reaches_the_loss_and_is_refused_without_a_v_
     )
     with pytest.raises(ConfigError, match="--algo uaac has no V\\(h\\) critic"):
         TrainConfig(env=ENV, algo="uaac", standard_critic_weight=0.5).validate()
-    with pytest.raises(ConfigError, match="--standard-critic-weight must be >= 0, got -1"):
-        TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=-1.0).validate()
+    for bad in (-1.0, 0.0):
+        with pytest.raises(ConfigError, match=f"--standard-critic-weight must be > 0 .* got {bad}"):
+            TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=bad).validate()
+    # a tensor weight is a weight; TorchRL's critic-term layout sums the weighted terms
+    from torchrl_dcrl import DualCriticPPOLoss
+
+    actor, critics, _, batch = rollout("critics")
+    weights = {"oracle": torch.tensor(0.5), "standard": 0.125}
+    plain = DualCriticLoss(actor, critics, critics, critic_coeff=weights)
+    torchrl = DualCriticPPOLoss(actor, critics, critics, critic_coeff=weights)
+    for loss in (plain, torchrl):
+        loss.make_value_estimator(gamma=0.99, lmbda=0.95)
+    with torch.no_grad():
+        plain.value_estimator(batch)
+    a, b = plain(batch.clone()), torchrl(batch.clone())
+    torch.testing.assert_close(
+        b["loss_critic"], a["loss_critic_oracle"] + a["loss_critic_standard"]
+    )
 
 
 @pytest.mark.parametrize("trunks", ["critics", "all"])

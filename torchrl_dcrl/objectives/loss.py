@@ -8,6 +8,7 @@ class both derive from, takes ``objective="ppo"|"a2c"`` and keeps one loss term 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -57,8 +58,14 @@ def _critic_weights(
                 f"critic_coeff names the critic {critic!r}, but the loss's critics are "
                 f"{present} (one of {list(CRITICS)} with a network)"
             )
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight >= 0:
-            raise ValueError(f"critic_coeff[{critic!r}] must be a float >= 0, got {weight!r}")
+        try:
+            value = None if isinstance(weight, bool) else float(weight)
+        except (TypeError, ValueError):
+            value = None
+        if value is None or not (math.isfinite(value) and value >= 0):
+            raise ValueError(
+                f"critic_coeff[{critic!r}] must be a finite float >= 0, got {weight!r}"
+            )
     missing = [c for c in present if c not in weights]
     if missing:
         raise ValueError(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
@@ -329,9 +330,10 @@ class TrainConfig:
                 f"--trunks {self.trunks} is for {_either(TRUNK_ALGORITHMS[self.trunks])}, not "
                 f"--algo {self.algo}: {TRUNK_REASONS[self.trunks]}"
             )
-        if not self.standard_critic_weight >= 0:
+        if not (0 < self.standard_critic_weight < math.inf):
             raise ConfigError(
-                f"--standard-critic-weight must be >= 0, got {self.standard_critic_weight}"
+                f"--standard-critic-weight must be > 0 (at 0 V(h) would never train while its "
+                f"advantage still reaches the policy), got {self.standard_critic_weight}"
             )
         if self.standard_critic_weight != 1 and not _has_standard_critic(self.algo):
             raise ConfigError(
