@@ -383,6 +383,8 @@ TRUNK_ONE_CHANGE = "dcrl-all-critic0.25"
 TRUNK_BETA0 = "dcrl-all-beta0"
 #: the one-change cell on Hopper-P: DCRL `critics` with V(h)'s loss at half --critic-coeff
 TRUNK_CONTROL_ONE_CHANGE = "dcrl-critics-vh0.5"
+#: ... and `critics` rerun unchanged on the machine the change's runs trained on
+TRUNK_CONTROL_RERUN = "dcrl-critics-rerun"
 #: the seed count's fresh seeds (docs/results/trunks.md): seeds 0-4 formed its question
 TRUNK_FRESH_SEEDS = tuple(range(5, 25))
 #: the third one change on DoorKey-5x5: DCRL `all` with V(h)'s head detached from the trunk,
@@ -542,6 +544,14 @@ SUITES = {
                 "standard_critic_weight": 0.5,
             },
         },
+    ),
+    # ... and `critics` itself again on the machine of the change's runs, to tell the change
+    # from the machine (docs/results/trunks.md): the same config as trunks_control's cell
+    "trunks_control_rerun": Suite(
+        control_defaults,
+        CONTROL_FRAMES,
+        ["Hopper-P-v5"],
+        {TRUNK_CONTROL_RERUN: TRUNK_LAYOUTS["dcrl-critics"]},
     ),
     # the seed count on DoorKey-5x5 (docs/results/trunks.md): fresh seeds 5-24 of DCRL `all`,
     # UAAC `all` and DCRL `all` at beta 0, each as its own suite runs it, in a tree of their

@@ -33,6 +33,7 @@ from suites import (
     SUITES,
     TRUNK_BETA0,
     TRUNK_CONTROL_ONE_CHANGE,
+    TRUNK_CONTROL_RERUN,
     TRUNK_DETACH_SEEDS,
     TRUNK_DETACHED,
     TRUNK_FRESH_SEEDS,
@@ -58,10 +59,12 @@ SEEDS = {
     "trunks_doorkey": TRUNK_FRESH_SEEDS,
     "trunks_control_one_change": range(3),
     "trunks_doorkey_detach": TRUNK_DETACH_SEEDS,
+    "trunks_control_rerun": range(3),
 }
 #: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5, the
-#: one change on Hopper-P and the third on DoorKey-5x5
-TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change", "trunks_doorkey_detach")
+#: one change on Hopper-P, the third on DoorKey-5x5 and the Hopper-P change's machine control
+TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change", "trunks_doorkey_detach",
+        "trunks_control_rerun")  # fmt: skip
 
 
 def separate_of(layout: str) -> str:
@@ -386,6 +389,14 @@ CONTROL_ONE_CHANGE_CELLS = {
 }
 
 
+def control_rerun_cells(out: Path, records: Path | None = None) -> dict:
+    """The machine control's runs (``trunks_control_rerun``), restored from ``records`` first."""
+    _, frames, games, methods = SUITES["trunks_control_rerun"]
+    if records:
+        restore(records, out, "trunks_control_rerun", games, list(methods), frames, DEFAULT_VIEW)
+    return load_cells(out, "trunks_control_rerun", games, list(methods), frames, DEFAULT_VIEW)
+
+
 def control_one_change_cells(out: Path, records: Path | None = None) -> dict:
     """The Hopper-P one change's runs: its cell and the two it is read against, each where it
     lives (``suites.SHARED``), restored from ``records`` first, if given."""
@@ -437,6 +448,45 @@ def control_one_change_reading(cells) -> str:
         rule = "**`V(h)`'s weight on the shared trunk carries part of the gap here**"
     else:
         rule = "**`V(h)`'s weight on the shared trunk is not shown to carry the gap here**"
+    return "\n".join([*lines, "", f"{rule} (the page's rule)."])
+
+
+def control_rerun_reading(cells, rerun: dict) -> str:
+    """The Hopper-P change's machine control: `critics` rerun unchanged (``rerun``, suite
+    ``trunks_control_rerun``) on the machine the change trained on. ``P(change > rerun)`` and
+    ``P(rerun > critics' records)``, runs resampled, each with its verdict against 0.5 under
+    every bootstrap seed; the change **beats `critics` on one machine** when the first is
+    "better", and otherwise **is not shown to beat it on one machine**."""
+    game, seeds = SUITES[CONTROL_ONE_CHANGE].games[0], SEEDS["trunks_control_rerun"]
+    cells = {**cells, (game, TRUNK_CONTROL_RERUN): rerun.get((game, TRUNK_CONTROL_RERUN), [])}
+    keys = [TRUNK_CONTROL_ONE_CHANGE, TRUNK_CONTROL_RERUN, "dcrl-critics"]
+    cells = {(game, k): cells.get((game, k), []) for k in keys}
+    if lacking := incomplete(cells, {game: tuple(seeds)}, keys):
+        return not_drawn("The machine control's", lacking)
+    score = {k: score_matrix(cells, [game], k, seeds, lambda r: r.summary["train_return"])
+             for k in keys}  # fmt: skip
+    machine = {k: sorted({r.summary.get("machine", "not recorded") for r in cells[game, k]
+                          if r.seed in seeds}) for k in keys}  # fmt: skip
+    lines = [
+        f"**The machine control on {game}** (PPO 1e6 frames; seeds {seeds[0]}-{seeds[-1]}; final "
+        "training return; P resamples the runs, one task):",
+        "",
+        "| cell | returns, seed by seed | mean | machine |",
+        "|---|---|---|---|",
+        *(f"| `{k}` | {', '.join(f'{v:,.0f}' for v in score[k][:, 0])} | "
+          f"{score[k].mean():,.0f} | {'; '.join(machine[k])} |" for k in keys),
+        "",
+    ]  # fmt: skip
+    found = {}
+    for x, y in ((keys[0], keys[1]), (keys[1], keys[2])):
+        p = [improvement_across_games(score[x], score[y], b) for b in BOOTSTRAP_SEEDS]
+        found[x, y] = verdict_of({"seeds": len(seeds), "p": p})
+        lines.append(f"P(`{x}` > `{y}`) {p[0].text(3, False)}, **{found[x, y]}**.")
+    rule = (
+        "**The change beats `critics` on one machine**"
+        if found[keys[0], keys[1]] == "better"
+        else "**The change is not shown to beat `critics` on one machine**"
+    )
     return "\n".join([*lines, "", f"{rule} (the page's rule)."])
 
 
@@ -492,7 +542,7 @@ def table(found: list[dict]) -> str:
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     markers = ("trunks_learning", "trunks_one_change", "trunks_doorkey", CONTROL_ONE_CHANGE,
-               "trunks_doorkey_detach")  # fmt: skip
+               "trunks_doorkey_detach", "trunks_control_rerun")  # fmt: skip
     if args.doc and not args.todo:
         for marker in markers:
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
@@ -506,8 +556,9 @@ def main() -> None:
         table(found),
         "\n\n".join([one_change_reading(cells), beta0_reading(cells)]),
         doorkey_reading(*doorkey_cells(out, records)),
-        control_one_change_reading(control_one_change_cells(out, records)),
+        control_one_change_reading(control := control_one_change_cells(out, records)),
         detach_reading(*detach_cells(out, records)),
+        control_rerun_reading(control, control_rerun_cells(out, records)),
     ]
     print(*blocks, sep="\n\n")
     if args.doc:

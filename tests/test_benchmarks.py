@@ -1949,8 +1949,8 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     )
     # --todo lists its 60 runs after the study's, fresh seeds first, then the later changes'
     lines = trunks.todo(tmp_path)
-    later_suites = ("trunks_control_one_change", "trunks_doorkey_detach")
-    assert trunks.TODO[-3:] == ("trunks_doorkey", *later_suites)
+    later_suites = ("trunks_control_one_change", "trunks_doorkey_detach", "trunks_control_rerun")
+    assert trunks.TODO[-4:] == ("trunks_doorkey", *later_suites)
     later = [line for line in lines if line.split()[1] in later_suites]
     assert lines[-len(later) :] == later and lines[-len(later) - 1].startswith(
         "--suite trunks_doorkey "
@@ -2082,3 +2082,47 @@ def test_the_third_doorkey_change_tests_the_detached_head_by_fisher_on_seeds_of_
     one, other = (r.config(config, Path("/tmp")) for r in (run, base))
     assert _differences(one, other) == {"detach_standard_head": (True, False)}
     assert one.validate().trunks == "all"
+
+
+def test_the_hopper_machine_control_reads_the_change_against_critics_rerun_on_one_machine():
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    from types import SimpleNamespace as Run
+
+    game, change, rerun = "Hopper-P-v5", suites.TRUNK_CONTROL_ONE_CHANGE, suites.TRUNK_CONTROL_RERUN
+
+    def cell(machine, *returns):
+        return [Run(seed=s, summary={"train_return": r, "machine": machine})
+                for s, r in enumerate(returns)]  # fmt: skip
+
+    def p_by_hand(x, y):  # P(X > Y) over every pair of runs, ties half
+        return sum((a > b) + 0.5 * (a == b) for a in x for b in y) / (len(x) * len(y))
+
+    new, old = "AMD EPYC, AVX512", "AMD EPYC, AVX2"
+    ours = (1011.0, 1018.0, 1050.0)
+    cells = {
+        (game, change): cell(new, *ours),
+        (game, "dcrl-critics"): cell(old, 688.0, 899.0, 758.0),
+    }
+    for again, sentence in (
+        ((700.0, 800.0, 850.0), "**The change beats `critics` on one machine**"),
+        ((1000.0, 1030.0, 1100.0), "**The change is not shown to beat `critics` on one machine**"),
+    ):
+        text = trunks.control_rerun_reading(cells, {(game, rerun): cell(new, *again)})
+        assert text.splitlines()[-1] == f"{sentence} (the page's rule).", again
+        assert f"P(`{change}` > `{rerun}`) {p_by_hand(ours, again):.3f} [" in text
+        assert (
+            f"P(`{rerun}` > `dcrl-critics`) {p_by_hand(again, (688.0, 899.0, 758.0)):.3f} [" in text
+        )
+        assert f"| `{rerun}` | {', '.join(f'{v:,.0f}' for v in again)} |" in text and new in text
+    assert trunks.control_rerun_reading(cells, {}) == (
+        "The machine control's reading not yet drawn: 1 of its cells lack seeds, 3 runs in all."
+    )
+    # the rerun is trunks_control's `critics`, config for config
+    [run] = suites.runs_of("trunks_control_rerun", [game], [rerun], [0], 1_000_000, 3)
+    [base] = suites.runs_of("trunks_control", [game], ["dcrl-critics"], [0], 1_000_000, 3)
+    config = {**suites.SUITES["trunks_control"].defaults(), "total_frames": 1_000_000}
+    assert (
+        suites.SUITES["trunks_control_rerun"].defaults()
+        == suites.SUITES["trunks_control"].defaults()
+    )
+    assert _differences(run.config(config, Path("/tmp")), base.config(config, Path("/tmp"))) == {}
