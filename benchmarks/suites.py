@@ -545,6 +545,24 @@ SUITES = {
             },
         },
     ),
+    # the detached layout found on DoorKey-5x5, confirmed on games it was not found on
+    # (docs/results/trunks.md): DCRL `all` with V(h)'s head detached, on trunks_a2c's and
+    # trunks_pays' protocols and games, beside their DCRL separate and DCRL `all` cells
+    **{
+        f"{home}_detached": Suite(
+            a2c_defaults,
+            100_000,
+            games,
+            image_only(
+                {
+                    "dcrl": {"algo": "dcrl"},
+                    "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
+                    TRUNK_DETACHED: {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True},
+                }
+            ),
+        )
+        for home, games in (("trunks_a2c", A2C_GAMES), ("trunks_pays", PAYS_GAMES))
+    },
     # ... and `critics` itself again on the machine of the change's runs, to tell the change
     # from the machine (docs/results/trunks.md): the same config as trunks_control's cell
     "trunks_control_rerun": Suite(
@@ -791,6 +809,11 @@ SHARED = {
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
+    "trunks_a2c_detached": {"dcrl": ("paper_a2c", "dcrl"), "dcrl-all": ("trunks_a2c", "dcrl-all")},
+    "trunks_pays_detached": {
+        "dcrl": ("pays_probe", "dcrl"),
+        "dcrl-all": ("trunks_pays", "dcrl-all"),
+    },
     "trunks_control_one_change": {
         "dcrl": ("control", "dcrl"),
         "dcrl-critics": ("trunks_control", "dcrl-critics"),

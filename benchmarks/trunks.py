@@ -60,11 +60,19 @@ SEEDS = {
     "trunks_control_one_change": range(3),
     "trunks_doorkey_detach": TRUNK_DETACH_SEEDS,
     "trunks_control_rerun": range(3),
+    "trunks_a2c_detached": range(5),
+    "trunks_pays_detached": range(3),
 }
 #: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5, the
 #: one change on Hopper-P, the third on DoorKey-5x5 and the Hopper-P change's machine control
 TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change", "trunks_doorkey_detach",
-        "trunks_control_rerun")  # fmt: skip
+        "trunks_control_rerun", "trunks_pays_detached", "trunks_a2c_detached")  # fmt: skip
+#: the detached layout's confirmation: suite -> the games it was not found on (all of them but
+#: the one change's game)
+DETACHED_SUITES = {
+    "trunks_pays_detached": "MiniGrid and BabyAI, the study games of when_dcrl_pays.md",
+    "trunks_a2c_detached": "MiniGrid, paper's A2C protocol, the 7 games besides DoorKey-5x5",
+}
 
 
 def separate_of(layout: str) -> str:
@@ -380,6 +388,69 @@ def detach_cells(out: Path, records: Path | None = None) -> tuple[dict, dict]:
     )
 
 
+def detached_reading(out: Path, records: Path | None = None) -> str:
+    """The detached layout's confirmation: on each suite of :data:`DETACHED_SUITES`, over the
+    games it was not found on (all but :data:`ONE_CHANGE_GAME`) and the seeds every cell
+    finished, ``P(detached > separate DCRL)`` and ``P(detached > DCRL `all`)`` of the final
+    training return, games and runs resampled, each with its verdict against 0.5 under every
+    bootstrap seed (:func:`verdict_of`). The layout **holds** where its verdict against separate
+    networks is level or better on both suites, and **does not hold** where it is worse on
+    either; until both are drawn, what lacks is said. :data:`ONE_CHANGE_GAME`, where it was
+    found, is shown apart and not read."""
+    keys, lines, against = [TRUNK_DETACHED, "dcrl", "dcrl-all"], [], {}
+    header = (
+        "| suite | games x seeds | P(detached > separate) | verdict | P(detached > `all`) | "
+        "verdict |"
+    )
+    lacking_suites = []
+    found_game = None
+    for suite, name in DETACHED_SUITES.items():
+        _, frames, games, methods = SUITES[suite]
+        if records:
+            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+        cells = load_cells(out, suite, games, keys, frames, DEFAULT_VIEW)
+        seeds = [s for s in common_seeds(cells, games, keys) if s in SEEDS[suite]]
+        if len(seeds) < len(SEEDS[suite]):
+            lacking_suites.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
+            continue
+        read = [g for g in games if g != ONE_CHANGE_GAME]
+        value = lambda r: r.summary["train_return"]  # noqa: E731
+        x = score_matrix(cells, read, TRUNK_DETACHED, seeds, value)
+        row = f"| {name} (`{suite}`) | {len(read)} x {len(seeds)}"
+        for other in keys[1:]:
+            y = score_matrix(cells, read, other, seeds, value)
+            p = [improvement_across_games(x, y, b) for b in BOOTSTRAP_SEEDS]
+            verdict = verdict_of({"seeds": len(seeds), "p": p})
+            against[suite, other] = verdict
+            row += f" | {p[0].text(3, False)} | **{verdict}**"
+        lines.append(row + " |")
+        if ONE_CHANGE_GAME in games:
+            runs = {
+                k: [value(r) for r in cells[ONE_CHANGE_GAME, k] if r.seed in seeds] for k in keys
+            }
+            found_game = ", ".join(
+                f"`{k}` {sum(v >= SPLIT for v in runs[k])}/{len(seeds)}" for k in keys
+            )
+    if lacking_suites:
+        return f"The detached layout's reading not yet drawn: {', '.join(lacking_suites)}."
+    verdicts = [against[suite, "dcrl"] for suite in DETACHED_SUITES]
+    if "worse" in verdicts:
+        rule = "**The detached layout does not hold against separate networks**"
+    else:
+        rule = "**The detached layout holds: level or better than separate networks on both**"
+    text = [
+        "**The detached layout on games it was not found on** (DCRL `all`, `V(h)`'s head "
+        "detached; A2C 1e5 frames; final training return; games and runs resampled):",
+        "", header, "|---|---|---|---|---|---|", *lines, "",
+    ]  # fmt: skip
+    if found_game:
+        text += [
+            f"On {ONE_CHANGE_GAME}, where it was found (not read): seeds learning {found_game}.",
+            "",
+        ]
+    return "\n".join([*text, f"{rule} (the page's rule)."])
+
+
 #: the one change on Hopper-P: its suite, and the cells its reading compares (the change first)
 CONTROL_ONE_CHANGE = "trunks_control_one_change"
 CONTROL_ONE_CHANGE_CELLS = {
@@ -542,7 +613,7 @@ def table(found: list[dict]) -> str:
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     markers = ("trunks_learning", "trunks_one_change", "trunks_doorkey", CONTROL_ONE_CHANGE,
-               "trunks_doorkey_detach", "trunks_control_rerun")  # fmt: skip
+               "trunks_doorkey_detach", "trunks_control_rerun", "trunks_detached")  # fmt: skip
     if args.doc and not args.todo:
         for marker in markers:
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
@@ -559,6 +630,7 @@ def main() -> None:
         control_one_change_reading(control := control_one_change_cells(out, records)),
         detach_reading(*detach_cells(out, records)),
         control_rerun_reading(control, control_rerun_cells(out, records)),
+        detached_reading(out, records),
     ]
     print(*blocks, sep="\n\n")
     if args.doc:
