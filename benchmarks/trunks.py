@@ -620,6 +620,9 @@ def main() -> None:
     records = Path(args.records) if args.records else None
     found = rows(Path(args.out), records)
     if args.todo:
+        for suite in TODO if records else ():  # rows() restored the study's suites only
+            _, frames, games, methods = SUITES[suite]
+            restore(records, Path(args.out), suite, games, list(methods), frames, DEFAULT_VIEW)
         print("\n".join(todo(Path(args.out))))
         return
     out, cells = Path(args.out), one_change_cells(Path(args.out), records)

@@ -2126,3 +2126,60 @@ def test_the_hopper_machine_control_reads_the_change_against_critics_rerun_on_on
         == suites.SUITES["trunks_control"].defaults()
     )
     assert _differences(run.config(config, Path("/tmp")), base.config(config, Path("/tmp"))) == {}
+
+
+def test_the_detached_layout_is_read_on_the_games_it_was_not_found_on(tmp_path):
+    trunks, suites, records = benchmark("trunks"), benchmark("suites"), benchmark("records")
+    detached, found = suites.TRUNK_DETACHED, trunks.ONE_CHANGE_GAME
+
+    def write(suite, returns):  # returns(game, method, seed) -> the run's final return
+        _, frames, games, _ = suites.SUITES[suite]
+        for game in games:
+            for method in (detached, "dcrl", "dcrl-all"):
+                for seed in trunks.SEEDS[suite]:
+                    run = records.cell_dir(tmp_path, suite, game, method, frames, 3) / f"seed{seed}"
+                    run.mkdir(parents=True, exist_ok=True)
+                    summary = {"train_return": returns(game, method, seed), "config": {}}
+                    (run / "summary.json").write_text(json.dumps(summary))
+
+    def p_by_hand(suite, returns, other):  # the mean over the read games of pairwise P(X > Y)
+        games = [g for g in suites.SUITES[suite].games if g != found]
+        seeds = trunks.SEEDS[suite]
+        per = [
+            np.mean([(returns(g, detached, a) > returns(g, other, b))
+                     + 0.5 * (returns(g, detached, a) == returns(g, other, b))
+                     for a in seeds for b in seeds])
+            for g in games
+        ]  # fmt: skip
+        return float(np.mean(per))
+
+    assert "not yet drawn" in trunks.detached_reading(tmp_path)
+    level = lambda g, m, s: 0.5 + 0.01 * s + (0.3 if (m == detached and g == found) else 0.0)  # noqa: E731
+    for suite in trunks.DETACHED_SUITES:
+        write(suite, level)
+    text = trunks.detached_reading(tmp_path)
+    assert text.endswith(
+        "**The detached layout holds: level or better than separate networks on both** "
+        "(the page's rule)."
+    )
+    for suite in trunks.DETACHED_SUITES:
+        [row] = [line for line in text.splitlines() if f"(`{suite}`)" in line]
+        assert f"| {p_by_hand(suite, level, 'dcrl'):.3f} [" in row and "**level**" in row
+    # on the game it was found on the detached runs are far ahead; that game is not read
+    assert (
+        "| MiniGrid, paper's A2C protocol, the 7 games besides DoorKey-5x5 "
+        "(`trunks_a2c_detached`) | 7 x 5 |" in text
+    )
+    assert f"On {found}, where it was found (not read): seeds learning `{detached}` 5/5" in text
+    # behind separate networks on every game of one suite: it does not hold
+    behind = lambda g, m, s: level(g, m, s) - (0.4 if m == detached else 0.0)  # noqa: E731
+    write("trunks_pays_detached", behind)
+    text = trunks.detached_reading(tmp_path)
+    assert text.endswith(
+        "**The detached layout does not hold against separate networks** (the page's rule)."
+    )
+    [row] = [line for line in text.splitlines() if "(`trunks_pays_detached`)" in line]
+    assert (
+        row.count("**worse**") == 2
+        and f"| {p_by_hand('trunks_pays_detached', behind, 'dcrl'):.3f} [" in row
+    )
