@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
-import time
 from pathlib import Path
 
 import torch
@@ -41,8 +40,7 @@ from torchrl.modules import LSTMModule
 
 from torchrl_dcrl.modules import ObservationEncoder
 from torchrl_dcrl.training import a2c_defaults, parse_args, ppo_defaults
-from torchrl_dcrl.training.logs import log_update
-from torchrl_dcrl.training.loop import collect, finish, learn, setup
+from torchrl_dcrl.training.loop import run_to_end, setup
 
 #: a sigmoid gate beyond this |pre-activation| is saturated (slope below 0.045)
 GATE_SATURATION = 3.0
@@ -145,25 +143,18 @@ def main() -> None:
     run = setup(config)
     rows = []
     names = networks(run.agent)
-    start = time.perf_counter()
-    for batch in collect(run):
+
+    def on_batch(run, batch) -> None:  # before the update: the collecting parameters
         state = run.state
-        returns, lengths = state.episodes_ended(batch)
-        if state.updates % args.every == 0:  # before the update: the collecting parameters
+        if state.updates % args.every == 0:
             for name, network in names.items():
                 stats = probe(network, batch)
                 if stats is not None:
                     rows.append({"frames": state.frames + batch.numel(), "network": name, **stats})
                     shown = " ".join(f"{k} {v:.3g}" for k, v in stats.items())
                     print(f"{rows[-1]['frames']:>7} {name:>8}: {shown}", flush=True)
-        metrics = learn(run, batch)
-        metrics, _ = run.health.observe(
-            batch, metrics, updates=state.updates, frames=state.frames,
-            total_frames=run.config.total_frames,
-        )  # fmt: skip
-        state.wall_s = time.perf_counter() - start  # the probes' time included
-        log_update(run.logger, metrics, state.frames, state.wall_s, returns, lengths)
-    summary = finish(run)
+
+    summary = run_to_end(run, on_batch)  # the probes' time counts as training time
     with open(Path(run.log_dir) / "probe.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

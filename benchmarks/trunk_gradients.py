@@ -6,12 +6,13 @@
 
 Everything after ``--`` is the recipe's own flags (``--recipe control`` takes the control
 suite's defaults, ``benchmarks/suites.py``'s ``control_defaults``). The run is the recipe's run,
-frame for frame: every ``--every`` updates, on the first minibatch of the update, the probe takes
-each critic's loss term (``loss_critic_oracle``, ``loss_critic_standard``, at the weights the
-loss gives them) and computes its gradient with ``torch.autograd.grad`` on the parameters of the
-trunk (encoder and LSTM) that critic reads, without touching ``.grad`` and drawing no random
-number. With ``--trunks critics`` the two critics read one trunk; with separate networks each
-reads its own. Per probe it prints and writes to ``<log-dir>/trunk_gradients.csv``:
+frame for frame (``loop.run_to_end``, checkpoints and all): every ``--every`` updates, on the
+first minibatch of the update, the probe takes each critic's loss term (``loss_critic_oracle``,
+``loss_critic_standard``, at the weights the loss gives them) and computes its gradient with
+``torch.autograd.grad`` on the parameters of the trunk (encoder and LSTM) that critic reads,
+without touching ``.grad`` and drawing no random number. With ``--trunks critics`` the two
+critics read one trunk; with separate networks each reads its own. Per probe it prints and
+writes to ``<log-dir>/trunk_gradients.csv``:
 
 - ``norm_oracle``, ``norm_standard``: each term's gradient norm on its trunk (before any clip);
 - ``share_standard``: ``norm_standard / (norm_standard + norm_oracle)``, V(h)'s part of the two;
@@ -28,7 +29,6 @@ import csv
 import math
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import torch
@@ -37,8 +37,7 @@ from torch import nn
 from torchrl_dcrl.modules import SharedTrunk
 from torchrl_dcrl.training import a2c_defaults, parse_args, ppo_defaults
 from torchrl_dcrl.training.defaults import control_defaults
-from torchrl_dcrl.training.logs import log_update
-from torchrl_dcrl.training.loop import collect, finish, learn, setup
+from torchrl_dcrl.training.loop import run_to_end, setup
 
 #: the recipes' defaults the probe can start from
 RECIPES = {"ppo": ppo_defaults, "a2c": a2c_defaults, "control": control_defaults}
@@ -135,20 +134,12 @@ def main() -> None:
         return out
 
     loss.forward = probed
-    start = time.perf_counter()
-    for batch in collect(run):
-        state = run.state
-        returns, lengths = state.episodes_ended(batch)
-        if state.updates % args.every == 0:
-            probing["frames"] = state.frames + batch.numel()
-        metrics = learn(run, batch)
-        metrics, _ = run.health.observe(
-            batch, metrics, updates=state.updates, frames=state.frames,
-            total_frames=run.config.total_frames,
-        )  # fmt: skip
-        state.wall_s = time.perf_counter() - start  # the probes' time included
-        log_update(run.logger, metrics, state.frames, state.wall_s, returns, lengths)
-    summary = finish(run)
+
+    def on_batch(run, batch) -> None:  # the next update's first minibatch is probed
+        if run.state.updates % args.every == 0:
+            probing["frames"] = run.state.frames + batch.numel()
+
+    summary = run_to_end(run, on_batch)
     if not rows:
         print(f"nothing probed (no update ran); train return {summary['train_return']:.1f}")
         return

@@ -431,9 +431,10 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
             found_game = ", ".join(
                 f"`{k}` {sum(v >= SPLIT for v in runs[k])}/{len(seeds)}" for k in keys
             )
-    if lacking_suites:
-        return f"The detached layout's reading not yet drawn: {', '.join(lacking_suites)}."
-    verdicts = [against[suite, "dcrl"] for suite in DETACHED_SUITES]
+    waiting = f"The detached layout's reading not yet drawn: {', '.join(lacking_suites)}."
+    if not lines:
+        return waiting
+    verdicts = [against[suite, "dcrl"] for suite in DETACHED_SUITES if (suite, "dcrl") in against]
     if "worse" in verdicts:
         rule = "**The detached layout does not hold against separate networks**"
     else:
@@ -448,6 +449,8 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
             f"On {ONE_CHANGE_GAME}, where it was found (not read): seeds learning {found_game}.",
             "",
         ]
+    if lacking_suites and "worse" not in verdicts:  # "holds" needs every suite; "not" needs one
+        return "\n".join([*text, waiting])
     return "\n".join([*text, f"{rule} (the page's rule)."])
 
 

@@ -17,7 +17,7 @@ import math
 import signal
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -278,8 +278,15 @@ def train(config: TrainConfig, env: EnvFactory | None = None) -> dict[str, Any]:
     return run_to_end(setup(config, env))
 
 
-def run_to_end(run: Run) -> dict[str, Any]:
-    """:func:`train` on a :func:`setup` run: its remaining frames, then :func:`finish`."""
+def run_to_end(
+    run: Run, on_batch: Callable[[Run, TensorDictBase], None] | None = None
+) -> dict[str, Any]:
+    """:func:`train` on a :func:`setup` run: its remaining frames, then :func:`finish`.
+
+    ``on_batch(run, batch)``, if given, sees each collected batch before its update, with the
+    parameters that collected it (a probe's hook, e.g. ``benchmarks/probe_networks.py``); its
+    time counts as training time.
+    """
     config, state = run.config, run.state
     if run.remaining_frames > 0:
         run.progress = progress_bar(config, state.frames)
@@ -292,6 +299,8 @@ def run_to_end(run: Run) -> dict[str, Any]:
                                   kept=run.kept)  # fmt: skip
                 for batch in batches:
                     returns, lengths = state.episodes_ended(batch)
+                    if on_batch is not None:
+                        on_batch(run, batch)
                     metrics = learn(run, batch)
                     metrics, warnings = run.health.observe(
                         batch, metrics, updates=state.updates, frames=state.frames,
