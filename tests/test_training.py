@@ -489,3 +489,24 @@ def test_identity_settings_are_those_that_shape_the_run():
         "hidden_size", "grid_coding", "embedding_norm", "memory", "trunks", "observation_keys",
         "seed", "gamma", "lmbda", "sequence_length", "state_dial",
     }  # fmt: skip
+
+
+def test_run_to_end_shows_each_batch_to_a_probe_before_its_update(tmp_path):
+    from torchrl_dcrl.training.loop import run_to_end, setup
+
+    config = TrainConfig(**{**A2C_SMALL, "algo": "dcrl", "log_dir": str(tmp_path)}).validate()
+    run = setup(config)
+    seen = []
+
+    def on_batch(run, batch) -> None:  # the parameters that collected the batch, not yet stepped
+        first = next(run.agent.actor.parameters())
+        seen.append((run.state.updates, run.state.frames, batch.numel(), first.detach().clone()))
+
+    summary = run_to_end(run, on_batch)
+    per_batch = config.frames_per_batch
+    assert [(u, f, n) for u, f, n, _ in seen] == [
+        (i, i * per_batch, per_batch) for i in range(config.total_frames // per_batch)
+    ]
+    assert not torch.equal(seen[0][3], seen[-1][3])  # the updates ran between the calls
+    assert summary["frames"] == config.total_frames
+    assert (tmp_path / "checkpoint.pt").is_file()  # the loop's own checkpoint, probe or not
