@@ -1949,8 +1949,9 @@ def test_the_trunks_seed_count_tests_each_cause_by_fisher_and_holm_on_the_fresh_
     )
     # --todo lists its 60 runs after the study's, fresh seeds first, then the later changes'
     lines = trunks.todo(tmp_path)
-    later_suites = ("trunks_control_one_change", "trunks_doorkey_detach", "trunks_control_rerun")
-    assert trunks.TODO[-4:] == ("trunks_doorkey", *later_suites)
+    later_suites = trunks.TODO[trunks.TODO.index("trunks_doorkey") + 1 :]
+    assert trunks.TODO[: len(trunks.STUDY) + 1] == (*trunks.STUDY, "trunks_doorkey")
+    assert "trunks_control_one_change" in later_suites and "trunks_a2c_detached" in later_suites
     later = [line for line in lines if line.split()[1] in later_suites]
     assert lines[-len(later) :] == later and lines[-len(later) - 1].startswith(
         "--suite trunks_doorkey "

@@ -135,7 +135,8 @@ def test_every_setting_that_defines_a_run_is_compared(tmp_path):
     names = (*identity_fields(), "total_frames", "eval_episodes")
     asked = run.config(BASE, tmp_path).to_dict()
     for name in names:
-        other = {str: lambda v: v + "-other", int: lambda v: v + 1, float: lambda v: v + 0.5}
+        other = {str: lambda v: v + "-other", int: lambda v: v + 1, float: lambda v: v + 0.5,
+                 bool: lambda v: not v}  # fmt: skip
         changed = other[type(asked[name])](asked[name])
         shutil.rmtree(tmp_path / ENV, ignore_errors=True)
         _finish(run, tmp_path, BASE, **{name: changed})

@@ -487,7 +487,8 @@ def test_identity_settings_are_those_that_shape_the_run():
         "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
         "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
         "hidden_size", "grid_coding", "embedding_norm", "memory", "trunks", "observation_keys",
-        "seed", "gamma", "lmbda", "sequence_length", "state_dial",
+        "seed", "gamma", "lmbda", "sequence_length", "state_dial", "detach_standard_head",
+        "standard_critic_weight",
     }  # fmt: skip
 
 
