@@ -112,7 +112,7 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
             row = {"suite": suite, "layout": layout, "separate": separate, "seeds": len(seeds)}
             row["games"] = len(games)
             if len(seeds) >= 2:
-                row["p"] = [improvement_across_games(x, y, seed) for seed in BOOTSTRAP_SEEDS]
+                row["p"] = _p_at_every_seed(x, y)
                 row["difference"] = unpaired_difference(x, y) if one_scale(games) else None
             found.append(row)
     return found
@@ -250,6 +250,16 @@ def holm(pvalues: dict[str, float], alpha: float = DOORKEY_ALPHA) -> dict[str, b
     return {name: rejected[name] for name in pvalues}
 
 
+def fisher_greater(a: int, b: int, n: int) -> float:
+    """One-sided Fisher exact p that ``a`` of ``n`` seeds learn more often than ``b`` of ``n``.
+
+    Examples:
+        >>> round(fisher_greater(5, 0, 20), 4)
+        0.0236
+    """
+    return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)
+
+
 def doorkey_reading(fresh: dict, earlier: dict) -> str:
     """The page's seed count on DoorKey-5x5, at the fresh seeds :data:`TRUNK_FRESH_SEEDS`.
 
@@ -294,8 +304,7 @@ def doorkey_reading(fresh: dict, earlier: dict) -> str:
         )
     n = len(seeds)
 
-    def greater(a: int, b: int) -> float:  # one-sided: a of n learn more often than b of n
-        return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)
+    greater = lambda a, b: fisher_greater(a, b, n)  # noqa: E731
 
     pvalues = {t: greater(learn[more], learn[less]) for t, (_, more, less) in DOORKEY_TESTS.items()}
     rejected = holm(pvalues)
@@ -359,8 +368,7 @@ def detach_reading(cells, earlier: dict) -> str:
         )
     n = len(seeds)  # each cell has one run of each of these seeds (incomplete() checked)
 
-    def greater(a: int, b: int) -> float:  # one-sided: a of n learn more often than b of n
-        return float(fisher_exact([[a, n - a], [b, n - b]], alternative="greater").pvalue)
+    greater = lambda a, b: fisher_greater(a, b, n)  # noqa: E731
 
     k = learn[TRUNK_DETACHED]
     p = greater(k, learn["dcrl-all"])
@@ -405,10 +413,8 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
     lacking_suites = []
     found_game = None
     for suite, name in DETACHED_SUITES.items():
-        _, frames, games, methods = SUITES[suite]
-        if records:
-            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
-        cells = load_cells(out, suite, games, keys, frames, DEFAULT_VIEW)
+        games = SUITES[suite].games
+        cells = _suite_cells(out, records, suite, keys)
         seeds = [s for s in common_seeds(cells, games, keys) if s in SEEDS[suite]]
         if len(seeds) < len(SEEDS[suite]):
             lacking_suites.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
@@ -419,8 +425,7 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
         row = f"| {name} (`{suite}`) | {len(read)} x {len(seeds)}"
         for other in keys[1:]:
             y = score_matrix(cells, read, other, seeds, value)
-            p = [improvement_across_games(x, y, b) for b in BOOTSTRAP_SEEDS]
-            verdict = verdict_of({"seeds": len(seeds), "p": p})
+            p, verdict = _p_and_verdict(x, y, len(seeds))
             against[suite, other] = verdict
             row += f" | {p[0].text(3, False)} | **{verdict}**"
         lines.append(row + " |")
@@ -463,21 +468,24 @@ CONTROL_ONE_CHANGE_CELLS = {
 }
 
 
+def _suite_cells(out: Path, records: Path | None, suite: str, keys=None) -> dict:
+    """Every cell of ``suite`` (or only ``keys``) on every game of it, restored from ``records``
+    first, if given: the suite's whole tree, as ``suite.py`` keeps it."""
+    _, frames, games, methods = SUITES[suite]
+    if records:
+        restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+    return load_cells(out, suite, games, list(keys or methods), frames, DEFAULT_VIEW)
+
+
 def control_rerun_cells(out: Path, records: Path | None = None) -> dict:
     """The machine control's runs (``trunks_control_rerun``), restored from ``records`` first."""
-    _, frames, games, methods = SUITES["trunks_control_rerun"]
-    if records:
-        restore(records, out, "trunks_control_rerun", games, list(methods), frames, DEFAULT_VIEW)
-    return load_cells(out, "trunks_control_rerun", games, list(methods), frames, DEFAULT_VIEW)
+    return _suite_cells(out, records, "trunks_control_rerun")
 
 
 def control_one_change_cells(out: Path, records: Path | None = None) -> dict:
     """The Hopper-P one change's runs: its cell and the two it is read against, each where it
     lives (``suites.SHARED``), restored from ``records`` first, if given."""
-    _, frames, games, methods = SUITES[CONTROL_ONE_CHANGE]
-    if records:
-        restore(records, out, CONTROL_ONE_CHANGE, games, list(methods), frames, DEFAULT_VIEW)
-    return load_cells(out, CONTROL_ONE_CHANGE, games, list(methods), frames, DEFAULT_VIEW)
+    return _suite_cells(out, records, CONTROL_ONE_CHANGE)
 
 
 def control_one_change_reading(cells) -> str:
@@ -513,8 +521,7 @@ def control_one_change_reading(cells) -> str:
         if key == change:
             lines.append(row + " - | - |")
             continue
-        p = [improvement_across_games(scores[change], scores[key], b) for b in BOOTSTRAP_SEEDS]
-        verdicts[key] = verdict_of({"seeds": len(seeds), "p": p})
+        p, verdicts[key] = _p_and_verdict(scores[change], scores[key], len(seeds))
         lines.append(f"{row} {p[0].text(3, False)} | **{verdicts[key]}** |")
     if verdicts["dcrl-critics"] == "better" and verdicts["dcrl"] != "worse":
         rule = "**`V(h)`'s weight on the shared trunk carries the gap here**"
@@ -553,8 +560,7 @@ def control_rerun_reading(cells, rerun: dict) -> str:
     ]  # fmt: skip
     found = {}
     for x, y in ((keys[0], keys[1]), (keys[1], keys[2])):
-        p = [improvement_across_games(score[x], score[y], b) for b in BOOTSTRAP_SEEDS]
-        found[x, y] = verdict_of({"seeds": len(seeds), "p": p})
+        p, found[x, y] = _p_and_verdict(score[x], score[y], len(seeds))
         lines.append(f"P(`{x}` > `{y}`) {p[0].text(3, False)}, **{found[x, y]}**.")
     rule = (
         "**The change beats `critics` on one machine**"
@@ -562,6 +568,17 @@ def control_rerun_reading(cells, rerun: dict) -> str:
         else "**The change is not shown to beat `critics` on one machine**"
     )
     return "\n".join([*lines, "", f"{rule} (the page's rule)."])
+
+
+def _p_at_every_seed(x: np.ndarray, y: np.ndarray) -> list:
+    """``P(x > y)``, games and runs resampled, at each of ``aggregate.BOOTSTRAP_SEEDS``."""
+    return [improvement_across_games(x, y, seed) for seed in BOOTSTRAP_SEEDS]
+
+
+def _p_and_verdict(x: np.ndarray, y: np.ndarray, seeds: int) -> tuple[list, str]:
+    """:func:`_p_at_every_seed` and its :func:`verdict_of` at ``seeds`` seeds."""
+    p = _p_at_every_seed(x, y)
+    return p, verdict_of({"seeds": seeds, "p": p})
 
 
 def verdict_of(row: dict) -> str:
