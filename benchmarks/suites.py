@@ -390,6 +390,7 @@ TRUNK_FRESH_SEEDS = tuple(range(5, 25))
 #: the third one change on DoorKey-5x5: DCRL `all` with V(h)'s head detached from the trunk,
 #: at seeds fresh again (the seed count's 5-24 formed its question)
 TRUNK_DETACHED = "dcrl-all-detached"
+TRUNK_DETACHED_LAYOUT = {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True}
 TRUNK_DETACH_SEEDS = tuple(range(25, 45))
 
 
@@ -557,7 +558,7 @@ SUITES = {
                 {
                     "dcrl": {"algo": "dcrl"},
                     "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
-                    TRUNK_DETACHED: {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True},
+                    TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
                 }
             ),
         )
@@ -595,7 +596,7 @@ SUITES = {
         image_only(
             {
                 "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
-                TRUNK_DETACHED: {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True},
+                TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
             }
         ),
     ),
