@@ -392,6 +392,13 @@ TRUNK_FRESH_SEEDS = tuple(range(5, 25))
 TRUNK_DETACHED = "dcrl-all-detached"
 TRUNK_DETACHED_LAYOUT = {**TRUNK_LAYOUTS["dcrl-all"], "detach_standard_head": True}
 TRUNK_DETACH_SEEDS = tuple(range(25, 45))
+#: the Hopper-P change's config: `critics` with V(h)'s loss at half --critic-coeff
+TRUNK_HALVED_LAYOUT = {**TRUNK_LAYOUTS["dcrl-critics"], "standard_critic_weight": 0.5}
+#: the two candidates (docs/results/trunks.md, "Two candidates"), each a layout with one change
+TRUNK_CANDIDATES = {
+    TRUNK_CONTROL_ONE_CHANGE: TRUNK_HALVED_LAYOUT,
+    TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
+}
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -540,10 +547,47 @@ SUITES = {
         {
             "dcrl": {"algo": "dcrl"},
             "dcrl-critics": TRUNK_LAYOUTS["dcrl-critics"],
-            TRUNK_CONTROL_ONE_CHANGE: {
-                **TRUNK_LAYOUTS["dcrl-critics"],
-                "standard_critic_weight": 0.5,
-            },
+            TRUNK_CONTROL_ONE_CHANGE: TRUNK_HALVED_LAYOUT,
+        },
+    ),
+    # the two candidates where they were not read (docs/results/trunks.md, "Two candidates"):
+    # `critics` with V(h)'s loss halved on the two MiniGrid suites, beside their separate DCRL
+    # and `critics` cells; `all` detached on Hopper-P, beside control's separate DCRL and
+    # trunks_control's `all`; both on POPGym, beside popgym's and trunks_popgym's cells
+    **{
+        f"{home}_halved": Suite(
+            a2c_defaults,
+            100_000,
+            games,
+            image_only(
+                {
+                    "dcrl": {"algo": "dcrl"},
+                    "dcrl-critics": TRUNK_LAYOUTS["dcrl-critics"],
+                    TRUNK_CONTROL_ONE_CHANGE: TRUNK_HALVED_LAYOUT,
+                }
+            ),
+        )
+        for home, games in (("trunks_a2c", A2C_GAMES), ("trunks_pays", PAYS_GAMES))
+    },
+    "trunks_control_detached": Suite(
+        control_defaults,
+        CONTROL_FRAMES,
+        ["Hopper-P-v5"],
+        {
+            "dcrl": {"algo": "dcrl"},
+            "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
+            TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
+        },
+    ),
+    "trunks_popgym_candidates": Suite(
+        popgym_defaults,
+        1_000_000,
+        POPGYM_GAMES,
+        {
+            "dcrl": {"algo": "dcrl"},
+            "dcrl-critics": TRUNK_LAYOUTS["dcrl-critics"],
+            "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
+            **TRUNK_CANDIDATES,
         },
     ),
     # the detached layout found on DoorKey-5x5, confirmed on games it was not found on
@@ -820,6 +864,22 @@ SHARED = {
         "dcrl-critics": ("trunks_control", "dcrl-critics"),
     },
     "trunks_pays": {m: ("pays_probe", m) for m in ("dcrl", "uaac")},
+    "trunks_a2c_halved": {
+        "dcrl": ("paper_a2c", "dcrl"),
+        "dcrl-critics": ("trunks_a2c", "dcrl-critics"),
+    },
+    "trunks_pays_halved": {
+        "dcrl": ("pays_probe", "dcrl"),
+        "dcrl-critics": ("trunks_pays", "dcrl-critics"),
+    },
+    "trunks_control_detached": {
+        "dcrl": ("control", "dcrl"),
+        "dcrl-all": ("trunks_control", "dcrl-all"),
+    },
+    "trunks_popgym_candidates": {
+        "dcrl": ("popgym", "dcrl"),
+        **{m: ("trunks_popgym", m) for m in ("dcrl-critics", "dcrl-all")},
+    },
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},

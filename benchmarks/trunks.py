@@ -62,11 +62,18 @@ SEEDS = {
     "trunks_control_rerun": range(3),
     "trunks_a2c_detached": range(5),
     "trunks_pays_detached": range(3),
+    "trunks_pays_halved": range(3),
+    "trunks_a2c_halved": range(5),
+    "trunks_control_detached": range(3),
+    "trunks_popgym_candidates": range(3),
 }
 #: what ``--todo`` lists, in order: the study's suites, then the seed count on DoorKey-5x5, the
-#: one change on Hopper-P, the third on DoorKey-5x5 and the Hopper-P change's machine control
+#: one change on Hopper-P, the third on DoorKey-5x5, the Hopper-P change's machine control, the
+#: detached layout's confirmation and the two candidates where they were not found
 TODO = (*STUDY, "trunks_doorkey", "trunks_control_one_change", "trunks_doorkey_detach",
-        "trunks_control_rerun", "trunks_pays_detached", "trunks_a2c_detached")  # fmt: skip
+        "trunks_control_rerun", "trunks_pays_detached", "trunks_a2c_detached",
+        "trunks_pays_halved", "trunks_a2c_halved", "trunks_control_detached",
+        "trunks_popgym_candidates")  # fmt: skip
 #: the detached layout's confirmation: suite -> the games it was not found on (all of them but
 #: the one change's game)
 DETACHED_SUITES = {
@@ -125,16 +132,17 @@ def todo(out: Path, suites=TODO) -> list[str]:
     suite, so that a queue cut short covers every game), each of the suite's methods: the
     layouts and the separate cells they are judged against. A separate cell shared with
     another suite is looked for where it lives (``records.cell_dir``), and listed under this
-    suite's name, as ``suite.py`` takes it.
+    suite's name, as ``suite.py`` takes it, unless an earlier suite listed that run already.
     """
-    lines = []
+    lines, listed = [], set()
     for suite in suites:
         _, frames, games, methods = SUITES[suite]
         for seed in SEEDS[suite]:
             for game in games:
                 for method in methods:
-                    cell = cell_dir(out, suite, game, method, frames, DEFAULT_VIEW)
-                    if not (cell / f"seed{seed}" / "summary.json").is_file():
+                    run = cell_dir(out, suite, game, method, frames, DEFAULT_VIEW) / f"seed{seed}"
+                    if not (run / "summary.json").is_file() and run not in listed:
+                        listed.add(run)
                         lines.append(
                             f"--suite {suite} --games {game} --methods {method} --seeds {seed}"
                         )
