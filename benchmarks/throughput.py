@@ -80,6 +80,17 @@ CONTENDERS = {
     "ours A2C dcrl critics": lambda f, s: ours("a2c_dcrl", "dcrl", f, s, "--trunks", "critics"),
     "ours A2C dcrl all": lambda f, s: ours("a2c_dcrl", "dcrl", f, s, "--trunks", "all"),
     "torch-ac A2C": lambda f, s: peer("torch_ac_peer.py", f, s, "--algo", "a2c"),
+    # the two candidates of docs/results/trunks.md ("Two candidates"): a layout and one change
+    **{
+        f"ours {name} dcrl {layout} {change}": (
+            lambda f, s, r=recipe, a=(layout, *flags): ours(r, "dcrl", f, s, "--trunks", *a)
+        )
+        for name, recipe in (("PPO", "ppo_dcrl"), ("A2C", "a2c_dcrl"))
+        for layout, change, flags in (
+            ("critics", "halved", ("--standard-critic-weight", "0.5")),
+            ("all", "detached", ("--detach-standard-head",)),
+        )
+    },
 }
 NEEDS = {"torch-ac": "torch_ac", "sb3-contrib": "sb3_contrib"}
 
@@ -103,6 +114,12 @@ RATIOS = [
     ("ours PPO recurrent", "ours PPO dcrl", "DCRL / recurrent, PPO (wall time)", "<= 1.1"),
     ("ours A2C recurrent", "ours A2C dcrl", "DCRL / recurrent, A2C (wall time)", ""),
     ("ours A2C dcrl", "torch-ac A2C", "DCRL A2C / torch-ac A2C (fps)", ">= 1.2"),
+    # each layout and candidate against separate DCRL, as the default's rule reads them
+    *(
+        (f"ours {a} dcrl {v}", f"ours {a} dcrl", f"DCRL {v} / DCRL separate, {a} (fps)", "> 1.05")
+        for a in ("PPO", "A2C")
+        for v in ("critics", "all", "critics halved", "all detached")
+    ),
 ]
 
 
@@ -181,11 +198,12 @@ def main() -> None:
     parser.add_argument("--record", type=Path, help="write every round here (JSON)")
     parser.add_argument("--doc", type=Path, help="with --report: the page whose table to write")
     parser.add_argument("--report", type=Path, help="render this record's table; train nothing")
+    parser.add_argument("--marker", default="throughput:trunks", help="with --doc: its block")
     args = parser.parse_args()
     if args.report:
         record = json.loads(args.report.read_text())
         if args.doc:
-            write_doc(args.doc, record)
+            write_doc(args.doc, record, args.marker)
             print(f"wrote the table of {args.report} into {args.doc}")
         else:
             print(table(record))

@@ -20,6 +20,7 @@ cells are the suites' own runs (``suites.SHARED``). The table goes between the p
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ from suites import (
     DEFAULT_VIEW,
     SUITES,
     TRUNK_BETA0,
+    TRUNK_CANDIDATES,
     TRUNK_CONTROL_ONE_CHANGE,
     TRUNK_CONTROL_RERUN,
     TRUNK_DETACH_SEEDS,
@@ -82,28 +84,67 @@ DETACHED_SUITES = {
 }
 
 
+#: the two candidates of the page's "Two candidates": each one's layout without its change, how
+#: the tables name it, and for each suite of :data:`STUDY` the suite its runs live in
+CANDIDATES = {
+    TRUNK_CONTROL_ONE_CHANGE: (
+        "dcrl-critics",
+        "`critics`, `V(h)`'s loss at half weight",
+        {"trunks_a2c": "trunks_a2c_halved", "trunks_pays": "trunks_pays_halved",
+         "trunks_control": "trunks_control_one_change",
+         "trunks_popgym": "trunks_popgym_candidates"},
+    ),
+    TRUNK_DETACHED: (
+        "dcrl-all",
+        "`all`, `V(h)`'s head detached",
+        {"trunks_a2c": "trunks_a2c_detached", "trunks_pays": "trunks_pays_detached",
+         "trunks_control": "trunks_control_detached", "trunks_popgym": "trunks_popgym_candidates"},
+    ),
+}  # fmt: skip
+#: the suites "Two candidates" reads each candidate on (its others were read before it)
+CANDIDATE_READS = {
+    TRUNK_CONTROL_ONE_CHANGE: ("trunks_pays", "trunks_a2c", "trunks_popgym"),
+    TRUNK_DETACHED: ("trunks_control", "trunks_popgym"),
+}
+
+
 def separate_of(layout: str) -> str:
-    """The separate-networks cell a layout is judged against: its method's own.
+    """The separate-networks cell a layout (or a candidate) is judged against: its method's own.
 
     Examples:
         >>> separate_of("dcrl-all")
         'dcrl'
+        >>> separate_of("dcrl-all-detached")
+        'dcrl'
     """
-    return TRUNK_LAYOUTS[layout]["algo"]
+    return {**TRUNK_LAYOUTS, **TRUNK_CANDIDATES}[layout]["algo"]
+
+
+def _home_cells(out: Path, records: Path | None, suite: str) -> dict:
+    """Every cell of ``suite`` on every game, each where it lives, restored first if asked."""
+    _, frames, games, methods = SUITES[suite]
+    if records:
+        restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
+    return load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
 
 
 def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
-    """One row per (suite, layout): over both cells' common seeds, or, for a layout with runs
+    """One row per (suite, layout), then per (suite, candidate) of :data:`CANDIDATES`, read
+    from the suite its runs live in: over both cells' common seeds, or, for a layout with runs
     on some games only, how many (``"ran"``); a layout with no run is left out."""
     found = []
     for suite in suites:
-        _, frames, games, methods = SUITES[suite]
-        if records:
-            restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
-        cells = load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
-        for layout in TRUNK_LAYOUTS:
+        games = SUITES[suite].games
+        cells = _home_cells(out, records, suite)
+        for candidate, (_, _, homes) in CANDIDATES.items():
+            if suite in homes:
+                cells |= {k: v for k, v in _home_cells(out, records, homes[suite]).items()
+                          if k[1] == candidate}  # fmt: skip
+        for layout in (*TRUNK_LAYOUTS, *CANDIDATES):
             separate = separate_of(layout)
             seeds = common_seeds(cells, games, [layout, separate])
+            if (games[0], layout) not in cells:  # a candidate with no home in this suite
+                continue
             ran = sum(bool(cells[g, layout]) for g in games)
             if not seeds:
                 if ran:  # runs on some games only: listed, not judged
@@ -428,18 +469,15 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
             lacking_suites.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
             continue
         read = [g for g in games if g != ONE_CHANGE_GAME]
-        value = lambda r: r.summary["train_return"]  # noqa: E731
-        x = score_matrix(cells, read, TRUNK_DETACHED, seeds, value)
         row = f"| {name} (`{suite}`) | {len(read)} x {len(seeds)}"
-        for other in keys[1:]:
-            y = score_matrix(cells, read, other, seeds, value)
-            p, verdict = _p_and_verdict(x, y, len(seeds))
+        for other, (p, verdict) in _against(cells, read, keys[0], keys[1:], seeds).items():
             against[suite, other] = verdict
             row += f" | {p[0].text(3, False)} | **{verdict}**"
         lines.append(row + " |")
         if ONE_CHANGE_GAME in games:
             runs = {
-                k: [value(r) for r in cells[ONE_CHANGE_GAME, k] if r.seed in seeds] for k in keys
+                k: [r.summary["train_return"] for r in cells[ONE_CHANGE_GAME, k] if r.seed in seeds]
+                for k in keys
             }
             found_game = ", ".join(
                 f"`{k}` {sum(v >= SPLIT for v in runs[k])}/{len(seeds)}" for k in keys
@@ -465,6 +503,149 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
     if lacking_suites and "worse" not in verdicts:  # "holds" needs every suite; "not" needs one
         return "\n".join([*text, waiting])
     return "\n".join([*text, f"{rule} (the page's rule)."])
+
+
+def _against(cells, games, cell: str, others, seeds) -> dict[str, tuple[list, str]]:
+    """``other -> (P(cell > other) at every bootstrap seed, its verdict)`` of the final
+    training return over ``games`` and ``seeds``, games and runs resampled."""
+    value = lambda r: r.summary["train_return"]  # noqa: E731
+    x = score_matrix(cells, games, cell, seeds, value)
+    return {
+        other: _p_and_verdict(x, score_matrix(cells, games, other, seeds, value), len(seeds))
+        for other in others
+    }
+
+
+def candidates_reading(out: Path, records: Path | None = None) -> str:
+    """The page's "Two candidates": each candidate of :data:`CANDIDATES` on each suite of
+    :data:`CANDIDATE_READS`, over all its games and the seeds every cell finished (of
+    :data:`SEEDS`), ``P(candidate > separate DCRL)`` and ``P(candidate > its layout without the
+    change)``, games and runs resampled (one task: the runs), each with its verdict against 0.5
+    under every bootstrap seed. A candidate **holds** on a suite where its verdict against
+    separate networks is level or better and **does not hold** where it is worse; a suite
+    whose cells lack seeds is said to be not yet drawn."""
+    lines, said = [], []
+    for candidate, suites in CANDIDATE_READS.items():
+        without, _, homes = CANDIDATES[candidate]
+        holds, fails, lacking = [], [], []
+        for home in suites:
+            suite, keys = homes[home], [candidate, "dcrl", without]
+            games = SUITES[suite].games
+            cells = _suite_cells(out, records, suite, keys)
+            seeds = [s for s in common_seeds(cells, games, keys) if s in SEEDS[suite]]
+            if len(seeds) < len(SEEDS[suite]):
+                lacking.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
+                continue
+            found = _against(cells, games, candidate, keys[1:], seeds)
+            (holds if found["dcrl"][1] != "worse" else fails).append(f"`{suite}`")
+            lines.append(
+                f"| `{candidate}` | {STUDY[home]} (`{suite}`) | {len(games)} x {len(seeds)} | "
+                + " | ".join(f"{p[0].text(3, False)} | **{v}**" for p, v in found.values())
+                + " |"
+            )
+        parts = [f"holds on {', '.join(holds)}"] if holds else []
+        parts += [f"does not hold on {', '.join(fails)}"] if fails else []
+        sentence = f"**`{candidate}` {' and '.join(parts)}** (the page's rule)" if parts else ""
+        if lacking:
+            wait = f"not yet drawn on {', '.join(lacking)}"
+            sentence = f"{sentence}; {wait}" if sentence else f"`{candidate}`'s reading {wait}"
+        said.append(sentence + ".")
+    head = [
+        "**Two candidates, read where they were not found** (final training return; games and "
+        "runs resampled, on Hopper-P the runs):",
+        "",
+        "| candidate | suite | games x seeds | P(candidate > separate) | verdict | "
+        "P(candidate > its layout without the change) | verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    if not lines:
+        return "\n\n".join(said)
+    return "\n\n".join(["\n".join([*head, *lines]), *said])
+
+
+#: the cost records the default's rule reads, oldest first (``benchmarks/throughput.py
+#: --record``): a ratio is taken from the newest one that holds both of its contenders
+COST_RECORDS = ("trunks.json", "trunks_candidates.json")
+#: each layout's and candidate's ``throughput.py`` contender (after ``ours PPO `` or ``ours A2C
+#: ``) and its separate networks'
+COST_CONTENDERS = {
+    "dcrl-critics": ("dcrl critics", "dcrl"),
+    "dcrl-all": ("dcrl all", "dcrl"),
+    "uaac-all": ("uaac all", "uaac"),
+    TRUNK_CONTROL_ONE_CHANGE: ("dcrl critics halved", "dcrl"),
+    TRUNK_DETACHED: ("dcrl all detached", "dcrl"),
+}
+#: the default's rule: faster means a frames/s ratio against separate networks above this
+FASTER = 1.05
+
+
+def cost_ratios(records: list[dict]) -> dict[str, dict[str, float]]:
+    """``layout -> {"PPO": ratio, "A2C": ratio}``: its median frames/s over its separate
+    networks', each ratio from the last of ``records`` (``throughput.py`` records, oldest
+    first) that measured both in one run.
+
+    Examples:
+        >>> one = {"results": {"ours PPO dcrl": [{"fps": 300.0}],
+        ...                    "ours PPO dcrl all": [{"fps": 420.0}, {"fps": 480.0}]}}
+        >>> cost_ratios([one])["dcrl-all"]
+        {'PPO': 1.5}
+    """
+    ratios: dict[str, dict[str, float]] = {}
+    for record in records:
+        median = {
+            n: float(np.median([r["fps"] for r in rs])) for n, rs in record["results"].items()
+        }
+        for layout, (ours, separate) in COST_CONTENDERS.items():
+            for algo in ("PPO", "A2C"):
+                a, b = f"ours {algo} {ours}", f"ours {algo} {separate}"
+                if a in median and b in median:
+                    ratios.setdefault(layout, {})[algo] = median[a] / median[b]
+    return ratios
+
+
+def default_reading(found: list[dict], ratios: dict[str, dict[str, float]]) -> str:
+    """The page's default rule on every layout and candidate of the learning table
+    (``found``, :func:`rows`): its verdict on each suite of :data:`STUDY` and its frames/s
+    against separate networks (:func:`cost_ratios`). A layout **qualifies** when it is level or
+    better on every suite and every measured ratio is above :data:`FASTER`; of those that
+    qualify for one method, the default is the one with the largest PPO ratio. Otherwise the
+    method's default stays ``separate``, and the table says what keeps each layout out."""
+    verdict = {(r["suite"], r["layout"]): verdict_of(r) if "p" in r else "-" for r in found}
+    lines = [
+        "| layout | against | " + " | ".join(f"`{s}`" for s in STUDY)
+        + " | frames/s against separate (PPO; A2C) | can it become the default? |",
+        "|---|---|" + "---|" * len(STUDY) + "---|---|",
+    ]  # fmt: skip
+    qualify: dict[str, list[str]] = {}
+    for layout in (*TRUNK_LAYOUTS, *CANDIDATES):
+        cells = [verdict.get((s, layout), "-") for s in STUDY]
+        cost = ratios.get(layout, {})
+        shown = "; ".join(f"{cost[a]:.2f}" if a in cost else "-" for a in ("PPO", "A2C"))
+        worse = [f"`{s}`" for s, v in zip(STUDY, cells, strict=True) if v == "worse"]
+        lacking = [f"`{s}`" for s, v in zip(STUDY, cells, strict=True) if v not in
+                   ("better", "level", "worse")]  # fmt: skip
+        if worse:
+            why = f"no: worse on {', '.join(worse)}"
+        elif cost and not all(r > FASTER for r in cost.values()):
+            why = f"no: not faster than {FASTER}x"
+        elif lacking or not cost:
+            why = "not yet: " + ", ".join(
+                [*([f"no verdict on {', '.join(lacking)}"] if lacking else []),
+                 *(["its cost not measured"] if not cost else [])]
+            )  # fmt: skip
+        else:
+            why = "**yes**"
+            qualify.setdefault(separate_of(layout), []).append(layout)
+        lines.append(
+            f"| `{layout}` | `{separate_of(layout)}` | {' | '.join(cells)} | {shown} | {why} |"
+        )
+    said = []
+    for method in ("dcrl", "uaac"):
+        if best := sorted(qualify.get(method, []), key=lambda k: -ratios[k].get("PPO", 0.0)):
+            said.append(f"**{method.upper()}'s default becomes `{best[0]}`** (the page's rule).")
+        else:
+            said.append(f"**{method.upper()}'s default stays `separate`** (the page's rule).")
+    return "\n".join([*lines, "", " ".join(said)])
 
 
 #: the one change on Hopper-P: its suite, and the cells its reading compares (the change first)
@@ -638,10 +819,17 @@ def table(found: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _cost_records() -> list[dict]:
+    """The :data:`COST_RECORDS` that exist, oldest first."""
+    where = Path(__file__).parent / "records" / "throughput"
+    return [json.loads((where / n).read_text()) for n in COST_RECORDS if (where / n).is_file()]
+
+
 def main() -> None:
     args = reader_parser(__doc__, todo="the study").parse_args()
     markers = ("trunks_learning", "trunks_one_change", "trunks_doorkey", CONTROL_ONE_CHANGE,
-               "trunks_doorkey_detach", "trunks_control_rerun", "trunks_detached")  # fmt: skip
+               "trunks_doorkey_detach", "trunks_control_rerun", "trunks_detached",
+               "trunks_candidates", "trunks_default")  # fmt: skip
     if args.doc and not args.todo:
         for marker in markers:
             split_doc(Path(args.doc), marker)  # a bad --doc fails now
@@ -662,6 +850,8 @@ def main() -> None:
         detach_reading(*detach_cells(out, records)),
         control_rerun_reading(control, control_rerun_cells(out, records)),
         detached_reading(out, records),
+        candidates_reading(out, records),
+        default_reading(found, cost_ratios(_cost_records())),
     ]
     print(*blocks, sep="\n\n")
     if args.doc:

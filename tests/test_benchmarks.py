@@ -2184,3 +2184,183 @@ def test_the_detached_layout_is_read_on_the_games_it_was_not_found_on(tmp_path):
         row.count("**worse**") == 2
         and f"| {p_by_hand('trunks_pays_detached', behind, 'dcrl'):.3f} [" in row
     )
+
+
+def _write_runs(out, suite, methods, returns, games=None):
+    """Fake finished runs of ``suite``'s ``methods`` at its :data:`trunks.SEEDS`, each where it
+    lives (``records.cell_dir``); ``returns(game, method, seed)`` is the final training return."""
+    trunks, suites, records = benchmark("trunks"), benchmark("suites"), benchmark("records")
+    _, frames, every, _ = suites.SUITES[suite]
+    for game in games or every:
+        for method in methods:
+            for seed in trunks.SEEDS[suite]:
+                run = records.cell_dir(out, suite, game, method, frames, 3) / f"seed{seed}"
+                run.mkdir(parents=True, exist_ok=True)
+                summary = {"train_return": returns(game, method, seed), "config": {}}
+                (run / "summary.json").write_text(json.dumps(summary))
+
+
+def _p_by_hand(x, y, games, seeds) -> float:
+    """The mean over games of pairwise P(X > Y), ties half: P's point estimate, by hand."""
+    return float(np.mean([
+        np.mean([(x(g, a) > y(g, b)) + 0.5 * (x(g, a) == y(g, b)) for a in seeds for b in seeds])
+        for g in games
+    ]))  # fmt: skip
+
+
+def test_the_two_candidates_are_read_where_they_were_not_found_against_both_cells(tmp_path):
+    trunks, suites = benchmark("trunks"), benchmark("suites")
+    halved, detached = suites.TRUNK_CONTROL_ONE_CHANGE, suites.TRUNK_DETACHED
+    text = trunks.candidates_reading(tmp_path)
+    assert text == (
+        f"`{halved}`'s reading not yet drawn on `trunks_pays_halved` (0 of 3 seeds), "
+        "`trunks_a2c_halved` (0 of 5 seeds), `trunks_popgym_candidates` (0 of 3 seeds).\n\n"
+        f"`{detached}`'s reading not yet drawn on `trunks_control_detached` (0 of 3 seeds), "
+        "`trunks_popgym_candidates` (0 of 3 seeds)."
+    )
+    # the halved weight level on the study games (every game is read: it was found on none),
+    # behind separate networks by far on paper_a2c's; its layout without the change below it
+    level = lambda g, m, s: 0.5 + 0.01 * s + 0.003 * len(g)  # noqa: E731
+    behind = lambda g, m, s: level(g, m, s) - (0.4 if m == halved else 0.0)  # noqa: E731
+    cells = [halved, "dcrl", "dcrl-critics"]
+    _write_runs(tmp_path, "trunks_pays_halved", cells, level)
+    _write_runs(tmp_path, "trunks_a2c_halved", cells, behind)
+    text = trunks.candidates_reading(tmp_path)
+    assert (
+        f"**`{halved}` holds on `trunks_pays_halved` and does not hold on `trunks_a2c_halved`** "
+        "(the page's rule); not yet drawn on `trunks_popgym_candidates` (0 of 3 seeds)."
+    ) in text.split("\n\n")
+    for suite, returns, games in (
+        ("trunks_pays_halved", level, 5),
+        ("trunks_a2c_halved", behind, 8),
+    ):
+        [row] = [line for line in text.splitlines() if f"(`{suite}`)" in line]
+        assert f"| `{halved}` | " in row and f" | {games} x {len(trunks.SEEDS[suite])} | " in row
+        every = suites.SUITES[suite].games
+        for other in ("dcrl", "dcrl-critics"):
+            x = lambda g, s, r=returns: r(g, halved, s)  # noqa: E731
+            y = lambda g, s, r=returns, o=other: r(g, o, s)  # noqa: E731
+            p = _p_by_hand(x, y, every, trunks.SEEDS[suite])
+            assert f"| {p:.3f} [" in row, (suite, other, row)
+        assert row.count("**worse**" if returns is behind else "**level**") == 2, row
+    # the detached layout on Hopper-P (one task: its runs resampled), ahead of both cells
+    ahead = lambda g, m, s: 1000.0 + s + (500.0 if m == detached else 0.0)  # noqa: E731
+    _write_runs(tmp_path, "trunks_control_detached", [detached, "dcrl", "dcrl-all"], ahead)
+    text = trunks.candidates_reading(tmp_path)
+    [row] = [line for line in text.splitlines() if "(`trunks_control_detached`)" in line]
+    assert row.startswith(f"| `{detached}` | Hopper-P, PPO 1e6 frames") and " | 1 x 3 | " in row
+    assert row.count("| 1.000 [1.000, 1.000] | **better**") == 2, row
+    assert f"**`{detached}` holds on `trunks_control_detached`** (the page's rule)" in text
+    # ... and the learning table reads each candidate from the suite its runs live in
+    found = {(r["suite"], r["layout"]): r for r in trunks.rows(tmp_path, None)}
+    assert found["trunks_a2c", halved]["p"][0].value == pytest.approx(
+        _p_by_hand(
+            lambda g, s: behind(g, halved, s),
+            lambda g, s: behind(g, "dcrl", s),
+            suites.SUITES["trunks_a2c"].games,
+            range(5),
+        )  # fmt: skip
+    )
+    assert found["trunks_control", detached]["p"][0].value == 1.0
+    assert ("trunks_popgym", halved) not in found  # no run: left out
+
+
+def test_the_candidates_suites_differ_from_their_layouts_by_the_change_only():
+    suites, records = benchmark("suites"), benchmark("records")
+    for suite, change, without, home, differ in (
+        ("trunks_pays_halved", suites.TRUNK_CONTROL_ONE_CHANGE, "dcrl-critics", "trunks_pays",
+         {"standard_critic_weight": (0.5, 1.0)}),
+        ("trunks_a2c_halved", suites.TRUNK_CONTROL_ONE_CHANGE, "dcrl-critics", "trunks_a2c",
+         {"standard_critic_weight": (0.5, 1.0)}),
+        ("trunks_control_detached", suites.TRUNK_DETACHED, "dcrl-all", "trunks_control",
+         {"detach_standard_head": (True, False)}),
+        ("trunks_popgym_candidates", suites.TRUNK_DETACHED, "dcrl-all", "trunks_popgym",
+         {"detach_standard_head": (True, False)}),
+        ("trunks_popgym_candidates", suites.TRUNK_CONTROL_ONE_CHANGE, "dcrl-critics",
+         "trunks_popgym", {"standard_critic_weight": (0.5, 1.0)}),
+    ):  # fmt: skip
+        _, frames, games, _ = suites.SUITES[suite]
+        assert games == suites.SUITES[home].games and frames == suites.SUITES[home].frames
+        defaults = suites.SUITES[suite].defaults()
+        assert defaults == suites.SUITES[home].defaults()
+        config = {**defaults, "total_frames": frames}
+        [run] = suites.runs_of(suite, games[:1], [change], [0], frames, 3)
+        [base] = suites.runs_of(home, games[:1], [without], [0], frames, 3)
+        one, other = (r.config(config, Path("/tmp")) for r in (run, base))
+        assert _differences(one, other) == differ and one.validate()
+        # the cells it is read against are those suites' own runs, where they live
+        where = lambda s, m, g=games[0], f=frames: records.cell_dir(  # noqa: E731
+            Path("/tmp"), s, g, m, f, 3
+        )
+        assert where(suite, without) == where(home, without)
+        assert where(suite, change).parts[-3] == suite
+        assert where(suite, "dcrl") == where(suites.SHARED[home]["dcrl"][0], "dcrl")
+
+
+def test_the_default_reading_keeps_separate_unless_a_layout_is_level_everywhere_and_faster():
+    trunks = benchmark("trunks")
+    from aggregate import Estimate
+
+    at = {"level": Estimate(0.5, 0.3, 0.7, "g"), "worse": Estimate(0.2, 0.1, 0.4, "g")}
+
+    def found(verdicts):  # layout -> its verdict on every suite of the study
+        return [{"suite": s, "layout": layout, "seeds": 3, "p": [at[v]] * 5}
+                for layout, v in verdicts.items() for s in trunks.STUDY]  # fmt: skip
+
+    fast = {"PPO": 1.3, "A2C": 1.2}
+    text = trunks.default_reading(found({"dcrl-critics": "worse"}), {"dcrl-critics": fast})
+    assert (
+        "| `dcrl-critics` | `dcrl` | worse | worse | worse | worse | 1.30; 1.20 | no: worse on"
+        in text
+    )
+    assert "| `uaac-all` | `uaac` | - | - | - | - | -; - | not yet: no verdict on" in text
+    assert text.endswith(
+        "**DCRL's default stays `separate`** (the page's rule). "
+        "**UAAC's default stays `separate`** (the page's rule)."
+    )
+    # level everywhere and faster: it qualifies; two qualify, the faster with PPO is chosen
+    both = found({"dcrl-critics": "level", "dcrl-all-detached": "level"})
+    ratios = {"dcrl-critics": fast, "dcrl-all-detached": {"PPO": 1.5, "A2C": 1.1}}
+    text = trunks.default_reading(both, ratios)
+    assert text.count("| **yes** |") == 2
+    assert "**DCRL's default becomes `dcrl-all-detached`** (the page's rule)." in text
+    # level everywhere but not faster with one algorithm, or not measured: not yet, or no
+    slow = {**ratios, "dcrl-all-detached": {"PPO": 1.5, "A2C": 1.04}}
+    text = trunks.default_reading(both, slow)
+    assert "no: not faster than 1.05x" in text and "becomes `dcrl-critics`" in text
+    text = trunks.default_reading(both, {"dcrl-critics": fast})
+    assert (
+        "| `dcrl-all-detached` | `dcrl` | level | level | level | level | -; - | "
+        "not yet: its cost not measured |" in text
+    )
+
+
+def test_cost_ratios_take_each_ratio_from_the_newest_record_that_measured_both():
+    trunks = benchmark("trunks")
+    old = {
+        "results": {
+            "ours PPO dcrl": [{"fps": 100.0}],
+            "ours PPO dcrl all": [{"fps": 150.0}],
+            "ours A2C dcrl": [{"fps": 100.0}],
+            "ours A2C dcrl all": [{"fps": 120.0}],
+        }
+    }
+    new = {"results": {"ours PPO dcrl": [{"fps": 200.0}, {"fps": 220.0}, {"fps": 400.0}],
+                       "ours PPO dcrl all": [{"fps": 330.0}],
+                       "ours PPO dcrl all detached": [{"fps": 231.0}]}}  # fmt: skip
+    ratios = trunks.cost_ratios([old, new])
+    assert ratios["dcrl-all"] == {"PPO": 1.5, "A2C": 1.2}  # median 220; A2C from the old one
+    assert ratios["dcrl-all-detached"] == {"PPO": pytest.approx(1.05)}
+    assert "dcrl-critics" not in ratios
+
+
+def test_trunks_todo_lists_a_run_two_suites_share_once(tmp_path):
+    trunks = benchmark("trunks")
+    lines = trunks.todo(tmp_path, ("trunks_control", "trunks_control_detached"))
+    assert "--suite trunks_control --games Hopper-P-v5 --methods dcrl-all --seeds 0" in lines
+    assert not [line for line in lines if "trunks_control_detached" in line and "dcrl-all " in line]
+    assert [line for line in lines if "trunks_control_detached" in line] == [
+        f"--suite trunks_control_detached --games Hopper-P-v5 --methods dcrl-all-detached "
+        f"--seeds {s}"
+        for s in range(3)
+    ]
