@@ -551,24 +551,8 @@ SUITES = {
         },
     ),
     # the two candidates where they were not read (docs/results/trunks.md, "Two candidates"):
-    # `critics` with V(h)'s loss halved on the two MiniGrid suites, beside their separate DCRL
-    # and `critics` cells; `all` detached on Hopper-P, beside control's separate DCRL and
-    # trunks_control's `all`; both on POPGym, beside popgym's and trunks_popgym's cells
-    **{
-        f"{home}_halved": Suite(
-            a2c_defaults,
-            100_000,
-            games,
-            image_only(
-                {
-                    "dcrl": {"algo": "dcrl"},
-                    "dcrl-critics": TRUNK_LAYOUTS["dcrl-critics"],
-                    TRUNK_CONTROL_ONE_CHANGE: TRUNK_HALVED_LAYOUT,
-                }
-            ),
-        )
-        for home, games in (("trunks_a2c", A2C_GAMES), ("trunks_pays", PAYS_GAMES))
-    },
+    # `all` detached on Hopper-P, beside control's separate DCRL and trunks_control's `all`;
+    # both on POPGym, beside popgym's and trunks_popgym's cells
     "trunks_control_detached": Suite(
         control_defaults,
         CONTROL_FRAMES,
@@ -592,19 +576,24 @@ SUITES = {
     ),
     # the detached layout found on DoorKey-5x5, confirmed on games it was not found on
     # (docs/results/trunks.md): DCRL `all` with V(h)'s head detached, on trunks_a2c's and
-    # trunks_pays' protocols and games, beside their DCRL separate and DCRL `all` cells
+    # trunks_pays' protocols and games, beside their DCRL separate and DCRL `all` cells; and
+    # the same for `critics` with V(h)'s loss halved ("Two candidates"), beside `critics`
     **{
-        f"{home}_detached": Suite(
+        f"{home}_{suffix}": Suite(
             a2c_defaults,
             100_000,
             games,
             image_only(
                 {
                     "dcrl": {"algo": "dcrl"},
-                    "dcrl-all": TRUNK_LAYOUTS["dcrl-all"],
-                    TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
+                    without: TRUNK_LAYOUTS[without],
+                    cell: TRUNK_CANDIDATES[cell],
                 }
             ),
+        )
+        for suffix, without, cell in (
+            ("detached", "dcrl-all", TRUNK_DETACHED),
+            ("halved", "dcrl-critics", TRUNK_CONTROL_ONE_CHANGE),
         )
         for home, games in (("trunks_a2c", A2C_GAMES), ("trunks_pays", PAYS_GAMES))
     },
@@ -854,36 +843,26 @@ SHARED = {
     "trunks_a2c": {m: ("paper_a2c", m) for m in ("dcrl", "uaac")},
     "trunks_popgym": {m: ("popgym", m) for m in ("dcrl", "uaac")},
     "trunks_control": {m: ("control", m) for m in ("dcrl", "uaac")},
-    "trunks_a2c_detached": {"dcrl": ("paper_a2c", "dcrl"), "dcrl-all": ("trunks_a2c", "dcrl-all")},
-    "trunks_pays_detached": {
-        "dcrl": ("pays_probe", "dcrl"),
-        "dcrl-all": ("trunks_pays", "dcrl-all"),
-    },
-    "trunks_control_one_change": {
-        "dcrl": ("control", "dcrl"),
-        "dcrl-critics": ("trunks_control", "dcrl-critics"),
-    },
     "trunks_pays": {m: ("pays_probe", m) for m in ("dcrl", "uaac")},
-    "trunks_a2c_halved": {
-        "dcrl": ("paper_a2c", "dcrl"),
-        "dcrl-critics": ("trunks_a2c", "dcrl-critics"),
-    },
-    "trunks_pays_halved": {
-        "dcrl": ("pays_probe", "dcrl"),
-        "dcrl-critics": ("trunks_pays", "dcrl-critics"),
-    },
-    "trunks_control_detached": {
-        "dcrl": ("control", "dcrl"),
-        "dcrl-all": ("trunks_control", "dcrl-all"),
-    },
-    "trunks_popgym_candidates": {
-        "dcrl": ("popgym", "dcrl"),
-        **{m: ("trunks_popgym", m) for m in ("dcrl-critics", "dcrl-all")},
-    },
     "miniworld_vector": {"recurrent": ("miniworld", "recurrent")},
     # the probes are the recurrent cells' seed 0 on the envs the suites keep
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
     "popgym": {"recurrent": ("popgym_probe", "recurrent")},
+}
+#: issue 42's later suites, each beside its home suite (docs/results/trunks.md): suite -> (home,
+#: the home's layouts it reads); it shares the home's separate DCRL and those layouts' runs
+TRUNK_HOMES = {
+    "trunks_a2c_detached": ("trunks_a2c", ("dcrl-all",)),
+    "trunks_pays_detached": ("trunks_pays", ("dcrl-all",)),
+    "trunks_control_one_change": ("trunks_control", ("dcrl-critics",)),
+    "trunks_a2c_halved": ("trunks_a2c", ("dcrl-critics",)),
+    "trunks_pays_halved": ("trunks_pays", ("dcrl-critics",)),
+    "trunks_control_detached": ("trunks_control", ("dcrl-all",)),
+    "trunks_popgym_candidates": ("trunks_popgym", ("dcrl-critics", "dcrl-all")),
+}
+SHARED |= {
+    suite: {"dcrl": SHARED[home]["dcrl"], **{m: (home, m) for m in layouts}}
+    for suite, (home, layouts) in TRUNK_HOMES.items()
 }
 #: the method each suite's paired table compares the others with (default: ``dcrl``); the
 #: ablations compare every variant with the paper's DCRL, beta 1/2

@@ -39,6 +39,7 @@ from suites import (
     TRUNK_DETACH_SEEDS,
     TRUNK_DETACHED,
     TRUNK_FRESH_SEEDS,
+    TRUNK_HOMES,
     TRUNK_LAYOUTS,
     TRUNK_ONE_CHANGE,
 )
@@ -84,22 +85,17 @@ DETACHED_SUITES = {
 }
 
 
-#: the two candidates of the page's "Two candidates": each one's layout without its change, how
-#: the tables name it, and for each suite of :data:`STUDY` the suite its runs live in
+#: the two candidates of the page's "Two candidates": each one's layout without its change, and
+#: for each suite of :data:`STUDY` the suite its runs live in (of ``suites.TRUNK_HOMES``, the one
+#: whose methods hold it)
 CANDIDATES = {
-    TRUNK_CONTROL_ONE_CHANGE: (
-        "dcrl-critics",
-        "`critics`, `V(h)`'s loss at half weight",
-        {"trunks_a2c": "trunks_a2c_halved", "trunks_pays": "trunks_pays_halved",
-         "trunks_control": "trunks_control_one_change",
-         "trunks_popgym": "trunks_popgym_candidates"},
-    ),
-    TRUNK_DETACHED: (
-        "dcrl-all",
-        "`all`, `V(h)`'s head detached",
-        {"trunks_a2c": "trunks_a2c_detached", "trunks_pays": "trunks_pays_detached",
-         "trunks_control": "trunks_control_detached", "trunks_popgym": "trunks_popgym_candidates"},
-    ),
+    candidate: (
+        without,
+        {home: suite for suite, (home, _) in TRUNK_HOMES.items()
+         if candidate in SUITES[suite].methods},
+    )
+    for candidate, without in ((TRUNK_CONTROL_ONE_CHANGE, "dcrl-critics"),
+                               (TRUNK_DETACHED, "dcrl-all"))
 }  # fmt: skip
 #: the suites "Two candidates" reads each candidate on (its others were read before it)
 CANDIDATE_READS = {
@@ -120,14 +116,6 @@ def separate_of(layout: str) -> str:
     return {**TRUNK_LAYOUTS, **TRUNK_CANDIDATES}[layout]["algo"]
 
 
-def _home_cells(out: Path, records: Path | None, suite: str) -> dict:
-    """Every cell of ``suite`` on every game, each where it lives, restored first if asked."""
-    _, frames, games, methods = SUITES[suite]
-    if records:
-        restore(records, out, suite, games, list(methods), frames, DEFAULT_VIEW)
-    return load_cells(out, suite, games, list(methods), frames, DEFAULT_VIEW)
-
-
 def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
     """One row per (suite, layout), then per (suite, candidate) of :data:`CANDIDATES`, read
     from the suite its runs live in: over both cells' common seeds, or, for a layout with runs
@@ -135,16 +123,16 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
     found = []
     for suite in suites:
         games = SUITES[suite].games
-        cells = _home_cells(out, records, suite)
-        for candidate, (_, _, homes) in CANDIDATES.items():
+        cells = _suite_cells(out, records, suite)
+        for candidate, (_, homes) in CANDIDATES.items():
             if suite in homes:
-                cells |= {k: v for k, v in _home_cells(out, records, homes[suite]).items()
+                cells |= {k: v for k, v in _suite_cells(out, records, homes[suite]).items()
                           if k[1] == candidate}  # fmt: skip
         for layout in (*TRUNK_LAYOUTS, *CANDIDATES):
-            separate = separate_of(layout)
-            seeds = common_seeds(cells, games, [layout, separate])
             if (games[0], layout) not in cells:  # a candidate with no home in this suite
                 continue
+            separate = separate_of(layout)
+            seeds = common_seeds(cells, games, [layout, separate])
             ran = sum(bool(cells[g, layout]) for g in games)
             if not seeds:
                 if ran:  # runs on some games only: listed, not judged
@@ -463,14 +451,14 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
     found_game = None
     for suite, name in DETACHED_SUITES.items():
         games = SUITES[suite].games
-        cells = _suite_cells(out, records, suite, keys)
-        seeds = [s for s in common_seeds(cells, games, keys) if s in SEEDS[suite]]
-        if len(seeds) < len(SEEDS[suite]):
-            lacking_suites.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
-            continue
         read = [g for g in games if g != ONE_CHANGE_GAME]
+        drawn, found = _read_suite(out, records, suite, keys, read)
+        if found is None:
+            lacking_suites.append(drawn)
+            continue
+        seeds, cells = drawn
         row = f"| {name} (`{suite}`) | {len(read)} x {len(seeds)}"
-        for other, (p, verdict) in _against(cells, read, keys[0], keys[1:], seeds).items():
+        for other, (p, verdict) in found.items():
             against[suite, other] = verdict
             row += f" | {p[0].text(3, False)} | **{verdict}**"
         lines.append(row + " |")
@@ -516,6 +504,18 @@ def _against(cells, games, cell: str, others, seeds) -> dict[str, tuple[list, st
     }
 
 
+def _read_suite(out: Path, records: Path | None, suite: str, keys: list[str], games=None):
+    """``keys[0]`` against each other key on ``suite``'s ``games`` (all, if not given), over the
+    seeds every cell finished of :data:`SEEDS` (:func:`_against`): ``(seeds, found)``, or
+    ``(lacking, None)`` with what is lacking said while a cell lacks one of those seeds."""
+    cells = _suite_cells(out, records, suite, keys)
+    seeds = [s for s in common_seeds(cells, SUITES[suite].games, keys) if s in SEEDS[suite]]
+    if len(seeds) < len(SEEDS[suite]):
+        return f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)", None
+    found = _against(cells, games or SUITES[suite].games, keys[0], keys[1:], seeds)
+    return (seeds, cells), found
+
+
 def candidates_reading(out: Path, records: Path | None = None) -> str:
     """The page's "Two candidates": each candidate of :data:`CANDIDATES` on each suite of
     :data:`CANDIDATE_READS`, over all its games and the seeds every cell finished (of
@@ -526,17 +526,15 @@ def candidates_reading(out: Path, records: Path | None = None) -> str:
     whose cells lack seeds is said to be not yet drawn."""
     lines, said = [], []
     for candidate, suites in CANDIDATE_READS.items():
-        without, _, homes = CANDIDATES[candidate]
+        without, homes = CANDIDATES[candidate]
         holds, fails, lacking = [], [], []
         for home in suites:
-            suite, keys = homes[home], [candidate, "dcrl", without]
-            games = SUITES[suite].games
-            cells = _suite_cells(out, records, suite, keys)
-            seeds = [s for s in common_seeds(cells, games, keys) if s in SEEDS[suite]]
-            if len(seeds) < len(SEEDS[suite]):
-                lacking.append(f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)")
+            suite = homes[home]
+            read, found = _read_suite(out, records, suite, [candidate, "dcrl", without])
+            if found is None:
+                lacking.append(read)
                 continue
-            found = _against(cells, games, candidate, keys[1:], seeds)
+            games, seeds = SUITES[suite].games, read[0]
             (holds if found["dcrl"][1] != "worse" else fails).append(f"`{suite}`")
             lines.append(
                 f"| `{candidate}` | {STUDY[home]} (`{suite}`) | {len(games)} x {len(seeds)} | "
@@ -605,12 +603,15 @@ def cost_ratios(records: list[dict]) -> dict[str, dict[str, float]]:
 
 def default_reading(found: list[dict], ratios: dict[str, dict[str, float]]) -> str:
     """The page's default rule on every layout and candidate of the learning table
-    (``found``, :func:`rows`): its verdict on each suite of :data:`STUDY` and its frames/s
-    against separate networks (:func:`cost_ratios`). A layout **qualifies** when it is level or
-    better on every suite and every measured ratio is above :data:`FASTER`; of those that
-    qualify for one method, the default is the one with the largest PPO ratio. Otherwise the
-    method's default stays ``separate``, and the table says what keeps each layout out."""
-    verdict = {(r["suite"], r["layout"]): verdict_of(r) if "p" in r else "-" for r in found}
+    (``found``, :func:`rows`): its verdict on each suite of :data:`STUDY`, counted only at all
+    of the suite's :data:`SEEDS` (``-`` before), and its frames/s against separate networks
+    (:func:`cost_ratios`). A layout **qualifies** when it is not worse (level, level
+    (unstable) or better) on every suite and every measured ratio is above :data:`FASTER`; of
+    those that qualify for one method, the default is the one with the largest PPO ratio.
+    Otherwise the method's default stays ``separate``, and the table says what keeps each
+    layout out."""
+    verdict = {(r["suite"], r["layout"]): verdict_of(r)
+               for r in found if "p" in r and r["seeds"] >= len(SEEDS[r["suite"]])}  # fmt: skip
     lines = [
         "| layout | against | " + " | ".join(f"`{s}`" for s in STUDY)
         + " | frames/s against separate (PPO; A2C) | can it become the default? |",
@@ -622,8 +623,7 @@ def default_reading(found: list[dict], ratios: dict[str, dict[str, float]]) -> s
         cost = ratios.get(layout, {})
         shown = "; ".join(f"{cost[a]:.2f}" if a in cost else "-" for a in ("PPO", "A2C"))
         worse = [f"`{s}`" for s, v in zip(STUDY, cells, strict=True) if v == "worse"]
-        lacking = [f"`{s}`" for s, v in zip(STUDY, cells, strict=True) if v not in
-                   ("better", "level", "worse")]  # fmt: skip
+        lacking = [f"`{s}`" for s, v in zip(STUDY, cells, strict=True) if v == "-"]
         if worse:
             why = f"no: worse on {', '.join(worse)}"
         elif cost and not all(r > FASTER for r in cost.values()):
@@ -819,9 +819,10 @@ def table(found: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _cost_records() -> list[dict]:
-    """The :data:`COST_RECORDS` that exist, oldest first."""
-    where = Path(__file__).parent / "records" / "throughput"
+def _cost_records(records: Path | None) -> list[dict]:
+    """The :data:`COST_RECORDS` under ``records`` (the repository's, if not given) that exist,
+    oldest first."""
+    where = (records or Path(__file__).parent / "records") / "throughput"
     return [json.loads((where / n).read_text()) for n in COST_RECORDS if (where / n).is_file()]
 
 
@@ -851,7 +852,7 @@ def main() -> None:
         control_rerun_reading(control, control_rerun_cells(out, records)),
         detached_reading(out, records),
         candidates_reading(out, records),
-        default_reading(found, cost_ratios(_cost_records())),
+        default_reading(found, cost_ratios(_cost_records(records))),
     ]
     print(*blocks, sep="\n\n")
     if args.doc:

@@ -2218,10 +2218,11 @@ def test_the_two_candidates_are_read_where_they_were_not_found_against_both_cell
         f"`{detached}`'s reading not yet drawn on `trunks_control_detached` (0 of 3 seeds), "
         "`trunks_popgym_candidates` (0 of 3 seeds)."
     )
-    # the halved weight level on the study games (every game is read: it was found on none),
-    # behind separate networks by far on paper_a2c's; its layout without the change below it
-    level = lambda g, m, s: 0.5 + 0.01 * s + 0.003 * len(g)  # noqa: E731
-    behind = lambda g, m, s: level(g, m, s) - (0.4 if m == halved else 0.0)  # noqa: E731
+    # the halved weight level with separate networks on the study games (every game is read: it
+    # was found on none) and ahead of `critics`; on paper_a2c's behind separate networks by
+    # far and level with `critics`: the rule reads the separate column only
+    level = lambda g, m, s: 0.5 + 0.01 * s + 0.003 * len(g) - 0.4 * (m == "dcrl-critics")  # noqa: E731
+    behind = lambda g, m, s: 0.5 + 0.01 * s - 0.4 * (m in (halved, "dcrl-critics"))  # noqa: E731
     cells = [halved, "dcrl", "dcrl-critics"]
     _write_runs(tmp_path, "trunks_pays_halved", cells, level)
     _write_runs(tmp_path, "trunks_a2c_halved", cells, behind)
@@ -2230,26 +2231,30 @@ def test_the_two_candidates_are_read_where_they_were_not_found_against_both_cell
         f"**`{halved}` holds on `trunks_pays_halved` and does not hold on `trunks_a2c_halved`** "
         "(the page's rule); not yet drawn on `trunks_popgym_candidates` (0 of 3 seeds)."
     ) in text.split("\n\n")
-    for suite, returns, games in (
-        ("trunks_pays_halved", level, 5),
-        ("trunks_a2c_halved", behind, 8),
+    for suite, returns, games, verdicts in (
+        ("trunks_pays_halved", level, 5, ["level", "better"]),
+        ("trunks_a2c_halved", behind, 8, ["worse", "level"]),
     ):
         [row] = [line for line in text.splitlines() if f"(`{suite}`)" in line]
         assert f"| `{halved}` | " in row and f" | {games} x {len(trunks.SEEDS[suite])} | " in row
         every = suites.SUITES[suite].games
+        by_hand = []
         for other in ("dcrl", "dcrl-critics"):
             x = lambda g, s, r=returns: r(g, halved, s)  # noqa: E731
             y = lambda g, s, r=returns, o=other: r(g, o, s)  # noqa: E731
-            p = _p_by_hand(x, y, every, trunks.SEEDS[suite])
-            assert f"| {p:.3f} [" in row, (suite, other, row)
-        assert row.count("**worse**" if returns is behind else "**level**") == 2, row
-    # the detached layout on Hopper-P (one task: its runs resampled), ahead of both cells
-    ahead = lambda g, m, s: 1000.0 + s + (500.0 if m == detached else 0.0)  # noqa: E731
+            by_hand.append(f"{_p_by_hand(x, y, every, trunks.SEEDS[suite]):.3f} [")
+        assert row.index(by_hand[0]) < row.index(by_hand[1]), (suite, by_hand, row)
+        assert [v.strip("*| ") for v in row.split(" | ") if v.startswith("**")] == verdicts, row
+    # the detached layout on Hopper-P (one task: its runs resampled), ahead of separate
+    # networks and behind `all`: it holds
+    ahead = lambda g, m, s: 1000.0 + s + {detached: 500.0, "dcrl-all": 900.0}.get(m, 0.0)  # noqa: E731
     _write_runs(tmp_path, "trunks_control_detached", [detached, "dcrl", "dcrl-all"], ahead)
     text = trunks.candidates_reading(tmp_path)
     [row] = [line for line in text.splitlines() if "(`trunks_control_detached`)" in line]
     assert row.startswith(f"| `{detached}` | Hopper-P, PPO 1e6 frames") and " | 1 x 3 | " in row
-    assert row.count("| 1.000 [1.000, 1.000] | **better**") == 2, row
+    assert row.endswith(
+        "| 1.000 [1.000, 1.000] | **better** | 0.000 [0.000, 0.000] | **worse** |"
+    ), row
     assert f"**`{detached}` holds on `trunks_control_detached`** (the page's rule)" in text
     # ... and the learning table reads each candidate from the suite its runs live in
     found = {(r["suite"], r["layout"]): r for r in trunks.rows(tmp_path, None)}
@@ -2303,8 +2308,8 @@ def test_the_default_reading_keeps_separate_unless_a_layout_is_level_everywhere_
 
     at = {"level": Estimate(0.5, 0.3, 0.7, "g"), "worse": Estimate(0.2, 0.1, 0.4, "g")}
 
-    def found(verdicts):  # layout -> its verdict on every suite of the study
-        return [{"suite": s, "layout": layout, "seeds": 3, "p": [at[v]] * 5}
+    def found(verdicts):  # layout -> its verdict on every suite of the study, at all its seeds
+        return [{"suite": s, "layout": layout, "seeds": len(trunks.SEEDS[s]), "p": [at[v]] * 5}
                 for layout, v in verdicts.items() for s in trunks.STUDY]  # fmt: skip
 
     fast = {"PPO": 1.3, "A2C": 1.2}
@@ -2328,6 +2333,18 @@ def test_the_default_reading_keeps_separate_unless_a_layout_is_level_everywhere_
     slow = {**ratios, "dcrl-all-detached": {"PPO": 1.5, "A2C": 1.04}}
     text = trunks.default_reading(both, slow)
     assert "no: not faster than 1.05x" in text and "becomes `dcrl-critics`" in text
+    # "level (unstable)" and "better" are not worse: both count toward the default
+    at["unstable"], at["better"] = [at["worse"], at["level"]], Estimate(0.8, 0.6, 0.9, "g")
+    mixed = [{**row, "p": at["unstable"] if row["suite"] == "trunks_pays" else [at["better"]]}
+             for row in found({"dcrl-critics": "level"})]  # fmt: skip
+    text = trunks.default_reading(mixed, {"dcrl-critics": fast})
+    assert "| `dcrl-critics` | `dcrl` | better | better | better | level (unstable) |" in text
+    assert "**DCRL's default becomes `dcrl-critics`**" in text
+    # a suite short of its seeds (trunks_a2c's are 5) has no verdict yet
+    short = [{**row, "seeds": 3 if row["suite"] == "trunks_a2c" else row["seeds"]}
+             for row in found({"dcrl-critics": "worse"})]  # fmt: skip
+    text = trunks.default_reading(short, {"dcrl-critics": fast})
+    assert "| `dcrl-critics` | `dcrl` | - | worse | worse | worse |" in text
     text = trunks.default_reading(both, {"dcrl-critics": fast})
     assert (
         "| `dcrl-all-detached` | `dcrl` | level | level | level | level | -; - | "
@@ -2346,12 +2363,18 @@ def test_cost_ratios_take_each_ratio_from_the_newest_record_that_measured_both()
         }
     }
     new = {"results": {"ours PPO dcrl": [{"fps": 200.0}, {"fps": 220.0}, {"fps": 400.0}],
-                       "ours PPO dcrl all": [{"fps": 330.0}],
+                       "ours PPO dcrl all": [{"fps": 264.0}],
                        "ours PPO dcrl all detached": [{"fps": 231.0}]}}  # fmt: skip
     ratios = trunks.cost_ratios([old, new])
-    assert ratios["dcrl-all"] == {"PPO": 1.5, "A2C": 1.2}  # median 220; A2C from the old one
+    # PPO from the newest record (its median 220; the old one's ratio was 1.5), A2C from the old
+    assert ratios["dcrl-all"] == {"PPO": pytest.approx(1.2), "A2C": 1.2}
     assert ratios["dcrl-all-detached"] == {"PPO": pytest.approx(1.05)}
     assert "dcrl-critics" not in ratios
+    # every contender the default reads is one throughput.py can run
+    contenders = benchmark("throughput").CONTENDERS
+    for ours, separate in trunks.COST_CONTENDERS.values():
+        for algo in ("PPO", "A2C") if ours != "uaac all" else ("PPO",):
+            assert {f"ours {algo} {ours}", f"ours {algo} {separate}"} <= contenders.keys()
 
 
 def test_trunks_todo_lists_a_run_two_suites_share_once(tmp_path):
