@@ -98,6 +98,12 @@ NEEDS = {"torch-ac": "torch_ac", "sb3-contrib": "sb3_contrib"}
 RATIOS = [
     ("ours PPO dcrl critics", "ours PPO uaac", "DCRL critics / UAAC, PPO (fps)", ">= 0.95"),
     ("ours PPO dcrl all", "torch-ac PPO", "DCRL all / torch-ac PPO (fps)", ">= 1.5"),
+    (
+        "ours PPO dcrl critics halved",
+        "ours PPO uaac",
+        "DCRL critics halved / UAAC, PPO (fps)",
+        ">= 0.95",
+    ),  # fmt: skip
     ("ours PPO dcrl", "ours PPO uaac", "DCRL separate / UAAC, PPO (fps)", ""),
     ("ours PPO dcrl all", "ours PPO uaac", "DCRL all / UAAC, PPO (fps)", ""),
     ("ours PPO recurrent all", "torch-ac PPO", "recurrent all / torch-ac PPO (fps)", ""),
