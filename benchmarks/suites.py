@@ -399,6 +399,8 @@ TRUNK_CANDIDATES = {
     TRUNK_CONTROL_ONE_CHANGE: TRUNK_HALVED_LAYOUT,
     TRUNK_DETACHED: TRUNK_DETACHED_LAYOUT,
 }
+#: ... and each one's layout without its change
+TRUNK_WITHOUT = {TRUNK_CONTROL_ONE_CHANGE: "dcrl-critics", TRUNK_DETACHED: "dcrl-all"}
 
 
 #: suite -> its :class:`Suite`. The ``paper_*`` suites are the paper's protocol (issue 15): the
@@ -586,15 +588,12 @@ SUITES = {
             image_only(
                 {
                     "dcrl": {"algo": "dcrl"},
-                    without: TRUNK_LAYOUTS[without],
+                    TRUNK_WITHOUT[cell]: TRUNK_LAYOUTS[TRUNK_WITHOUT[cell]],
                     cell: TRUNK_CANDIDATES[cell],
                 }
             ),
         )
-        for suffix, without, cell in (
-            ("detached", "dcrl-all", TRUNK_DETACHED),
-            ("halved", "dcrl-critics", TRUNK_CONTROL_ONE_CHANGE),
-        )
+        for suffix, cell in (("detached", TRUNK_DETACHED), ("halved", TRUNK_CONTROL_ONE_CHANGE))
         for home, games in (("trunks_a2c", A2C_GAMES), ("trunks_pays", PAYS_GAMES))
     },
     # ... and `critics` itself again on the machine of the change's runs, to tell the change
@@ -849,20 +848,23 @@ SHARED = {
     "miniworld": {"recurrent": ("miniworld_probe", "recurrent")},
     "popgym": {"recurrent": ("popgym_probe", "recurrent")},
 }
-#: issue 42's later suites, each beside its home suite (docs/results/trunks.md): suite -> (home,
-#: the home's layouts it reads); it shares the home's separate DCRL and those layouts' runs
+#: issue 42's later suites, each beside its home suite (docs/results/trunks.md): suite -> home;
+#: it shares the home's separate DCRL and the runs of the home's layouts it holds
 TRUNK_HOMES = {
-    "trunks_a2c_detached": ("trunks_a2c", ("dcrl-all",)),
-    "trunks_pays_detached": ("trunks_pays", ("dcrl-all",)),
-    "trunks_control_one_change": ("trunks_control", ("dcrl-critics",)),
-    "trunks_a2c_halved": ("trunks_a2c", ("dcrl-critics",)),
-    "trunks_pays_halved": ("trunks_pays", ("dcrl-critics",)),
-    "trunks_control_detached": ("trunks_control", ("dcrl-all",)),
-    "trunks_popgym_candidates": ("trunks_popgym", ("dcrl-critics", "dcrl-all")),
+    "trunks_a2c_detached": "trunks_a2c",
+    "trunks_pays_detached": "trunks_pays",
+    "trunks_control_one_change": "trunks_control",
+    "trunks_a2c_halved": "trunks_a2c",
+    "trunks_pays_halved": "trunks_pays",
+    "trunks_control_detached": "trunks_control",
+    "trunks_popgym_candidates": "trunks_popgym",
 }
 SHARED |= {
-    suite: {"dcrl": SHARED[home]["dcrl"], **{m: (home, m) for m in layouts}}
-    for suite, (home, layouts) in TRUNK_HOMES.items()
+    suite: {
+        "dcrl": SHARED[home]["dcrl"],
+        **{m: (home, m) for m in SUITES[suite].methods if m in TRUNK_LAYOUTS},
+    }
+    for suite, home in TRUNK_HOMES.items()
 }
 #: the method each suite's paired table compares the others with (default: ``dcrl``); the
 #: ablations compare every variant with the paper's DCRL, beta 1/2

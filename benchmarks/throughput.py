@@ -148,12 +148,21 @@ def parse_log(text: str) -> dict[str, list[dict]]:
     return results
 
 
+def medians(results: dict[str, list[dict]], key: str = "fps") -> dict[str, float]:
+    """Each contender's median ``key`` (``fps`` or ``wall``) over its rounds.
+
+    Examples:
+        >>> medians({"a": [{"fps": 3.0}, {"fps": 1.0}, {"fps": 2.0}]})
+        {'a': 2.0}
+    """
+    return {n: statistics.median(r[key] for r in rs) for n, rs in results.items()}
+
+
 def table(record: dict) -> str:
     """The markdown of a record: each contender's median frames/s and whole-process seconds,
     the range over its rounds, and the ratios of :data:`RATIOS` it holds."""
     results = record["results"]
-    median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
-    wall = {n: statistics.median(r["wall"] for r in rs) for n, rs in results.items()}
+    median, wall = medians(results), medians(results, "wall")
     lines = [
         f"`python benchmarks/throughput.py --frames {record['frames']} --rounds "
         f"{record['rounds']}` on `{record['commit']}`, {record['date']}, {record['cpu']}; "
@@ -234,8 +243,7 @@ def main() -> None:
         record = {"commit": commit(), "date": time.strftime("%Y-%m-%d"), "cpu": machine(),
                   "frames": args.frames, "rounds": args.rounds, "results": results}  # fmt: skip
         args.record.write_text(json.dumps(record, indent=1) + "\n")
-    median = {n: statistics.median(r["fps"] for r in rs) for n, rs in results.items()}
-    wall = {n: statistics.median(r["wall"] for r in rs) for n, rs in results.items()}
+    median, wall = medians(results), medians(results, "wall")
     print("\nmedian frames/s (training), median whole-process seconds (start-up included)")
     for name, fps in median.items():
         print(f"  {name:26s} {fps:7.0f}  {wall[name]:6.1f} s")

@@ -42,7 +42,9 @@ from suites import (
     TRUNK_HOMES,
     TRUNK_LAYOUTS,
     TRUNK_ONE_CHANGE,
+    TRUNK_WITHOUT,
 )
+from throughput import medians
 
 #: suite -> how the table names it
 STUDY = {
@@ -90,13 +92,11 @@ DETACHED_SUITES = {
 #: whose methods hold it)
 CANDIDATES = {
     candidate: (
-        without,
-        {home: suite for suite, (home, _) in TRUNK_HOMES.items()
-         if candidate in SUITES[suite].methods},
+        TRUNK_WITHOUT[candidate],
+        {home: suite for suite, home in TRUNK_HOMES.items() if candidate in SUITES[suite].methods},
     )
-    for candidate, without in ((TRUNK_CONTROL_ONE_CHANGE, "dcrl-critics"),
-                               (TRUNK_DETACHED, "dcrl-all"))
-}  # fmt: skip
+    for candidate in TRUNK_CANDIDATES
+}
 #: the suites "Two candidates" reads each candidate on (its others were read before it)
 CANDIDATE_READS = {
     TRUNK_CONTROL_ONE_CHANGE: ("trunks_pays", "trunks_a2c", "trunks_popgym"),
@@ -124,10 +124,12 @@ def rows(out: Path, records: Path | None, suites=STUDY) -> list[dict]:
     for suite in suites:
         games = SUITES[suite].games
         cells = _suite_cells(out, records, suite)
+        living = {}  # the suite each candidate's runs on these games live in -> the candidates
         for candidate, (_, homes) in CANDIDATES.items():
             if suite in homes:
-                cells |= {k: v for k, v in _suite_cells(out, records, homes[suite]).items()
-                          if k[1] == candidate}  # fmt: skip
+                living.setdefault(homes[suite], []).append(candidate)
+        for home, candidates in living.items():
+            cells |= _suite_cells(out, records, home, candidates)
         for layout in (*TRUNK_LAYOUTS, *CANDIDATES):
             if (games[0], layout) not in cells:  # a candidate with no home in this suite
                 continue
@@ -452,11 +454,10 @@ def detached_reading(out: Path, records: Path | None = None) -> str:
     for suite, name in DETACHED_SUITES.items():
         games = SUITES[suite].games
         read = [g for g in games if g != ONE_CHANGE_GAME]
-        drawn, found = _read_suite(out, records, suite, keys, read)
+        seeds, cells, found = _read_suite(out, records, suite, keys, read)
         if found is None:
-            lacking_suites.append(drawn)
+            lacking_suites.append(_lacking(suite, seeds))
             continue
-        seeds, cells = drawn
         row = f"| {name} (`{suite}`) | {len(read)} x {len(seeds)}"
         for other, (p, verdict) in found.items():
             against[suite, other] = verdict
@@ -505,15 +506,19 @@ def _against(cells, games, cell: str, others, seeds) -> dict[str, tuple[list, st
 
 
 def _read_suite(out: Path, records: Path | None, suite: str, keys: list[str], games=None):
-    """``keys[0]`` against each other key on ``suite``'s ``games`` (all, if not given), over the
-    seeds every cell finished of :data:`SEEDS` (:func:`_against`): ``(seeds, found)``, or
-    ``(lacking, None)`` with what is lacking said while a cell lacks one of those seeds."""
+    """``(seeds, cells, found)``: the seeds of :data:`SEEDS` every cell of ``keys`` finished on
+    ``suite``, its cells, and ``keys[0]`` against each other key on ``games`` (all, if not given;
+    :func:`_against`), or ``None`` while a cell lacks one of those seeds (:func:`_lacking`)."""
     cells = _suite_cells(out, records, suite, keys)
     seeds = [s for s in common_seeds(cells, SUITES[suite].games, keys) if s in SEEDS[suite]]
     if len(seeds) < len(SEEDS[suite]):
-        return f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)", None
-    found = _against(cells, games or SUITES[suite].games, keys[0], keys[1:], seeds)
-    return (seeds, cells), found
+        return seeds, cells, None
+    return seeds, cells, _against(cells, games or SUITES[suite].games, keys[0], keys[1:], seeds)
+
+
+def _lacking(suite: str, seeds: list) -> str:
+    """How far ``suite``'s reading is from drawn: its finished seeds of :data:`SEEDS`."""
+    return f"`{suite}` ({len(seeds)} of {len(SEEDS[suite])} seeds)"
 
 
 def candidates_reading(out: Path, records: Path | None = None) -> str:
@@ -530,11 +535,11 @@ def candidates_reading(out: Path, records: Path | None = None) -> str:
         holds, fails, lacking = [], [], []
         for home in suites:
             suite = homes[home]
-            read, found = _read_suite(out, records, suite, [candidate, "dcrl", without])
+            seeds, _, found = _read_suite(out, records, suite, [candidate, "dcrl", without])
             if found is None:
-                lacking.append(read)
+                lacking.append(_lacking(suite, seeds))
                 continue
-            games, seeds = SUITES[suite].games, read[0]
+            games = SUITES[suite].games
             (holds if found["dcrl"][1] != "worse" else fails).append(f"`{suite}`")
             lines.append(
                 f"| `{candidate}` | {STUDY[home]} (`{suite}`) | {len(games)} x {len(seeds)} | "
@@ -590,9 +595,7 @@ def cost_ratios(records: list[dict]) -> dict[str, dict[str, float]]:
     """
     ratios: dict[str, dict[str, float]] = {}
     for record in records:
-        median = {
-            n: float(np.median([r["fps"] for r in rs])) for n, rs in record["results"].items()
-        }
+        median = medians(record["results"])
         for layout, (ours, separate) in COST_CONTENDERS.items():
             for algo in ("PPO", "A2C"):
                 a, b = f"ours {algo} {ours}", f"ours {algo} {separate}"

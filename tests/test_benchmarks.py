@@ -2130,29 +2130,16 @@ def test_the_hopper_machine_control_reads_the_change_against_critics_rerun_on_on
 
 
 def test_the_detached_layout_is_read_on_the_games_it_was_not_found_on(tmp_path):
-    trunks, suites, records = benchmark("trunks"), benchmark("suites"), benchmark("records")
+    trunks, suites = benchmark("trunks"), benchmark("suites")
     detached, found = suites.TRUNK_DETACHED, trunks.ONE_CHANGE_GAME
 
     def write(suite, returns):  # returns(game, method, seed) -> the run's final return
-        _, frames, games, _ = suites.SUITES[suite]
-        for game in games:
-            for method in (detached, "dcrl", "dcrl-all"):
-                for seed in trunks.SEEDS[suite]:
-                    run = records.cell_dir(tmp_path, suite, game, method, frames, 3) / f"seed{seed}"
-                    run.mkdir(parents=True, exist_ok=True)
-                    summary = {"train_return": returns(game, method, seed), "config": {}}
-                    (run / "summary.json").write_text(json.dumps(summary))
+        _write_runs(tmp_path, suite, [detached, "dcrl", "dcrl-all"], returns)
 
     def p_by_hand(suite, returns, other):  # the mean over the read games of pairwise P(X > Y)
         games = [g for g in suites.SUITES[suite].games if g != found]
-        seeds = trunks.SEEDS[suite]
-        per = [
-            np.mean([(returns(g, detached, a) > returns(g, other, b))
-                     + 0.5 * (returns(g, detached, a) == returns(g, other, b))
-                     for a in seeds for b in seeds])
-            for g in games
-        ]  # fmt: skip
-        return float(np.mean(per))
+        return _p_by_hand(lambda g, s: returns(g, detached, s), lambda g, s: returns(g, other, s),
+                          games, trunks.SEEDS[suite])  # fmt: skip
 
     assert "not yet drawn" in trunks.detached_reading(tmp_path)
     level = lambda g, m, s: 0.5 + 0.01 * s + (0.3 if (m == detached and g == found) else 0.0)  # noqa: E731
