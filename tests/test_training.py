@@ -162,6 +162,44 @@ def test_resume_after_kill_loses_and_repeats_no_metric_rows(tmp_path):
     assert summary["frames"] == 32 * n and summary["updates"] == n
 
 
+def test_a_flag_given_on_resume_sets_the_loss_and_optimizer_and_the_checkpoint_the_weights(
+    tmp_path,
+):
+    from torchrl_dcrl.training.checkpoint import CheckpointError, load_checkpoint
+    from torchrl_dcrl.training.loop import setup
+
+    train(TrainConfig(**{**A2C_SMALL, "eval_episodes": 0, "log_dir": str(tmp_path)}).validate())
+    stored = load_checkpoint(tmp_path)
+
+    def resumed(**flags):
+        config = TrainConfig(resume=str(tmp_path), **flags)
+        config.given = frozenset({"resume", *flags})  # as the typed flags would
+        return setup(config)
+
+    given = {"entropy_coeff": 0.125, "critic_coeff": 0.75, "clip_epsilon": 0.3, "lr": 2.5e-4}
+    given |= {"optimizer_eps": 1e-6, "rmsprop_alpha": 0.9}
+    run = resumed(**given)
+    loss, (group,) = run.agent.loss, run.optimizer.param_groups
+    assert run.config.entropy_coeff == 0.125 and A2C_SMALL.get("entropy_coeff") != 0.125
+    for name in ("entropy_coeff", "critic_coeff", "clip_epsilon"):
+        assert getattr(loss, name).item() == pytest.approx(given[name]), name
+    assert (group["lr"], group["eps"], group["alpha"]) == (2.5e-4, 1e-6, 0.9)
+    # the checkpoint still brings what was learned: weights and the optimizer's moments
+    params = dict(loss.named_parameters())
+    assert params and all(torch.equal(p, stored["loss"][n]) for n, p in params.items())
+    moments = [s["square_avg"] for s in stored["optimizer"]["state"].values()]
+    assert moments and any(m.abs().sum() > 0 for m in moments)
+    here = [s["square_avg"] for s in run.optimizer.state_dict()["state"].values()]
+    assert all(torch.equal(a, b) for a, b in zip(here, moments, strict=True))
+    # nothing given: the checkpoint's run as it was
+    plain = resumed()
+    assert plain.agent.loss.entropy_coeff.item() == pytest.approx(stored["config"]["entropy_coeff"])
+    assert plain.optimizer.param_groups[0]["lr"] == stored["config"]["lr"]
+    # the optimizer's moments belong to its kind: another is a clash, named
+    with pytest.raises(CheckpointError, match=r"--optimizer 'rmsprop' \(got 'adam'\)"):
+        resumed(optimizer="adam")
+
+
 def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):
     config = TrainConfig(**{**A2C_SMALL, "eval_episodes": 0, "log_dir": str(tmp_path)})
     train(config.validate())

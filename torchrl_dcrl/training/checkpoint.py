@@ -158,6 +158,12 @@ def _network_mismatch(expected: dict[str, torch.Tensor], stored: dict[str, Any])
 def restore(loss: torch.nn.Module, optimizer, state: dict[str, Any]) -> None:
     """Load a checkpoint's networks, optimizer and RNG states into a freshly built run.
 
+    The checkpoint brings what was learned: the weights, the optimizer's moments and the RNG
+    states. The settings the run was built with stay: the loss's coefficients
+    (``_schedulable_buffers``: ``entropy_coeff``, ``critic_coeff``, ``clip_epsilon``) and the
+    optimizer's hyperparameters (``lr``, ``eps``, ...), so a flag given on resume applies
+    (:func:`resume_config` lays it over the checkpoint's config) instead of being overwritten.
+
     Raises:
         CheckpointError: the checkpoint's networks differ from ``loss``'s (what differs is
             named) or do not load.
@@ -168,11 +174,24 @@ def restore(loss: torch.nn.Module, optimizer, state: dict[str, Any]) -> None:
             f"the checkpoint's networks differ from this agent's ({differs}); it was written by "
             f"torchrl-dcrl {state.get('package_version', 'before 0.1.0')}, this is {__version__}"
         )
+    settings = {
+        name: buffer.detach().clone()
+        for name, buffer in loss.named_buffers()
+        if name in getattr(loss, "_schedulable_buffers", ())
+    }
+    hyperparameters = [
+        {key: value for key, value in group.items() if key != "params"}
+        for group in optimizer.param_groups
+    ]
     try:
         loss.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
     except (RuntimeError, KeyError, ValueError) as err:
         raise CheckpointError(f"the checkpoint does not fit this agent ({err})") from err
+    for name, value in settings.items():
+        getattr(loss, name).copy_(value)
+    for group, kept in zip(optimizer.param_groups, hyperparameters, strict=True):
+        group.update(kept)
     torch.set_rng_state(state["rng"]["torch"])
     np.random.set_state(state["rng"]["numpy"])
     random.setstate(state["rng"]["python"])

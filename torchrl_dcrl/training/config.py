@@ -143,7 +143,9 @@ class TrainConfig:
     gamma: float = _help("discount", group=OPTIMIZATION, identity=True, default=0.99)
     lmbda: float = _help("GAE lambda", group=OPTIMIZATION, identity=True, default=0.95)
     lr: float = _help("learning rate", group=OPTIMIZATION, default=1e-3)
-    optimizer: Literal["adam", "rmsprop"] = _help("optimizer", group=OPTIMIZATION, default="adam")
+    optimizer: Literal["adam", "rmsprop"] = _help(
+        "optimizer", group=OPTIMIZATION, identity=True, default="adam"
+    )
     optimizer_eps: float = _help("optimizer epsilon", group=OPTIMIZATION, default=1e-8)
     rmsprop_alpha: float = _help("RMSprop smoothing", group=OPTIMIZATION, default=0.99)
     max_grad_norm: float = _help("gradient-norm clip", group=OPTIMIZATION, default=0.5)
