@@ -180,7 +180,8 @@ def test_a_flag_given_on_resume_sets_the_loss_and_optimizer_and_the_checkpoint_t
     given |= {"optimizer_eps": 1e-6, "rmsprop_alpha": 0.9}
     run = resumed(**given)
     loss, (group,) = run.agent.loss, run.optimizer.param_groups
-    assert run.config.entropy_coeff == 0.125 and A2C_SMALL.get("entropy_coeff") != 0.125
+    # the checkpoint holds other values than the typed ones, so the test tells them apart
+    assert all(stored["config"][name] != value for name, value in given.items())
     for name in ("entropy_coeff", "critic_coeff", "clip_epsilon"):
         assert getattr(loss, name).item() == pytest.approx(given[name]), name
     assert (group["lr"], group["eps"], group["alpha"]) == (2.5e-4, 1e-6, 0.9)
