@@ -35,7 +35,8 @@ COLLECTORS = {
 def run(algo: str, collector: str, frames: int, seed: int, obs_size: str, state: str) -> dict:
     """One contender's figures; ``pair`` runs two single-thread runs at once and sums them."""
     flags = ["--algo", algo, "--env", ENV, "--total-frames", str(frames), "--seed", str(seed),
-             "--obs-size", obs_size, "--miniworld-state", state]  # fmt: skip
+             "--obs-size", obs_size, "--miniworld-state", state,
+             "--trunks", "separate"]  # fmt: skip
     if collector != "pair":
         return recipe_fps("ppo_dcrl", *flags, *COLLECTORS[collector])
     with ThreadPoolExecutor(2) as pool:

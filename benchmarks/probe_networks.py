@@ -138,7 +138,9 @@ def main() -> None:
     argv = sys.argv[1:]
     split = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:split])
-    defaults = a2c_defaults() if args.recipe == "a2c" else ppo_defaults()
+    # separate networks unless --trunks says otherwise: the probe reads each network's own
+    recipe = a2c_defaults() if args.recipe == "a2c" else ppo_defaults()
+    defaults = {**recipe, "trunks": "separate"}
     config = parse_args(argv[split + 1 :], defaults, prog="probe_networks.py")
     run = setup(config)
     rows = []

@@ -40,8 +40,17 @@ from torchrl_dcrl.training.sweep import finished_otherwise, run_sweep
 
 def suite_base(suite: str, frames: int, view: int, eval_episodes: int | None = None) -> dict:
     """The config every run of ``suite`` starts from, at ``frames`` and ``view`` (and
-    ``eval_episodes`` in place of the suite's final evaluation, if given)."""
-    base = {**SUITES[suite].defaults(), "total_frames": frames, "agent_view_size": view}
+    ``eval_episodes`` in place of the suite's final evaluation, if given).
+
+    Every suite trains separate networks unless a cell names its layout: the suites measure
+    the paper's layout, as their records were run (``--trunks auto``, the recipes' default,
+    is a shared one for DCRL; docs/results/trunks.md)."""
+    base = {
+        "trunks": "separate",
+        **SUITES[suite].defaults(),
+        "total_frames": frames,
+        "agent_view_size": view,
+    }
     if eval_episodes is not None:
         base["eval_episodes"] = eval_episodes
     return base

@@ -47,6 +47,8 @@ def recipe_fps(recipe: str, *flags: str) -> dict:
 
 def ours(recipe: str, algo: str, frames: int, seed: int, *flags: str) -> dict:
     extra = ["--sequence-length", "4"] if recipe == "ppo_dcrl" else []
+    if "--trunks" not in flags:  # the contenders' names say their layout: separate unless named
+        extra += ["--trunks", "separate"]
     return recipe_fps(recipe, "--algo", algo, "--env", ENV, "--agent-view-size", "7",
                       "--num-envs", "16", "--total-frames", str(frames), "--seed", str(seed),
                       *extra, *flags)  # fmt: skip

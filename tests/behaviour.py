@@ -32,6 +32,7 @@ SMALL = {
     "agent_view_size": 3,
     "seed": 3,
     "threads": 1,
+    "trunks": "separate",  # the layout the golden file was written with (the paper's)
 }
 PPO = {**ppo_defaults(), **SMALL, "steps_per_env": 32, "sequence_length": 8,
        "minibatch_size": 64, "epochs": 2, "total_frames": 512}  # fmt: skip

@@ -156,6 +156,9 @@ def test_a_suite_finds_the_runs_of_its_cells_run_otherwise_than_it_asks(tmp_path
                                        [0, 1], 100_000, 3)  # fmt: skip
     base = suite.suite_base("a2c", 100_000, 3)
     assert base["total_frames"] == 100_000 and "eval_episodes" not in base  # TrainConfig's 100
+    # the suites train the paper's layout, as their records were run, whatever the default
+    assert runs[0].config(base, tmp_path).trunks == "separate"
+    assert runs[0].config({**base, "trunks": "auto"}, tmp_path).trunks == "critics"
     for run, episodes in zip(runs, (100, 3, None), strict=False):  # the last: no summary
         if episodes is not None:
             config = {**run.config(base, tmp_path).to_dict(), "eval_episodes": episodes}
@@ -1721,7 +1724,7 @@ def test_a_one_change_from_dcrl_at_scale_10_reads_its_cell_against_the_clipped_o
     [base] = suites.runs_of("pays_dials", [game], [clipped], [0], 100_000, 3)
     defaults = suites.SUITES[suite].defaults()
     assert defaults == suites.SUITES["pays_dials"].defaults()
-    base_config = {**defaults, "total_frames": 100_000}
+    base_config = benchmark("suite").suite_base(suite, 100_000, 3)  # what the runs start from
     one, other = (r.config(base_config, Path("/tmp")) for r in (run, base))
     found = _differences(one, other)
     assert found == differ and one.state_dial == "scale=10"
@@ -1979,7 +1982,7 @@ def test_trunk_gradients_reads_each_critics_own_trunk_and_splits_a_shared_one_by
     from torchrl_dcrl.training.agent import build_agent
 
     env = "MiniGrid-DoorKey-5x5-v0"
-    separate = build_agent(TrainConfig(env=env, algo="dcrl").validate()).loss
+    separate = build_agent(TrainConfig(env=env, algo="dcrl", trunks="separate").validate()).loss
     for critic in (separate.oracle_critic_network, separate.standard_critic_network):
         found = {id(p) for p in trunk_gradients.trunk_parameters(critic)}
         # by hand: the encoder and the LSTM, the first two modules; not the state's or the head's

@@ -491,7 +491,7 @@ def test_a_renamed_state_trains_dcrl_exports_and_deploys_without_it(tmp_path):
     config = TrainConfig(
         **ppo_defaults(num_envs=4, steps_per_env=16, sequence_length=8, minibatch_size=32,
                        epochs=1),
-        algo="dcrl", total_frames=128, hidden_size=16, eval_episodes=0,
+        algo="dcrl", trunks="separate", total_frames=128, hidden_size=16, eval_episodes=0,
         progress=False, threads=1, log_dir=str(tmp_path / "run"),
     )  # fmt: skip
     agent = build_agent(config, _renamed_cartpole)

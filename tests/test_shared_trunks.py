@@ -21,7 +21,7 @@ from torchrl_dcrl.modules import (
     recurrent_primers,
 )
 from torchrl_dcrl.modules.shared import Detached
-from torchrl_dcrl.training import TrainConfig
+from torchrl_dcrl.training import ALGORITHMS, TrainConfig
 from torchrl_dcrl.training.agent import build_agent
 from torchrl_dcrl.training.config import ConfigError
 from torchrl_dcrl.training.health import (
@@ -287,7 +287,7 @@ def test_layouts_a_method_cannot_use_are_refused_by_name(algo, trunks):
 def test_build_agent_shares_the_trunks_it_is_told_to(algo, trunks, critics):
     env = make_small_env(num_envs=1)
     shared = build_agent(TrainConfig(env=ENV, algo=algo, trunks=trunks).validate(), env)
-    separate = build_agent(TrainConfig(env=ENV, algo=algo).validate(), env)
+    separate = build_agent(TrainConfig(env=ENV, algo=algo, trunks="separate").validate(), env)
     assert shared.loss.critics == critics
     count = lambda agent: sum(p.numel() for p in agent.loss.parameters())  # noqa: E731
     assert count(shared) < count(separate)
@@ -295,6 +295,30 @@ def test_build_agent_shares_the_trunks_it_is_told_to(algo, trunks, critics):
     assert actor_size == sum(p.numel() for p in separate.actor.parameters())
     lstms = {id(m) for m in shared.loss.modules() if isinstance(m, LSTMModule)}
     assert len(lstms) == (1 if trunks == "all" else 2)
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_the_default_layout_is_dcrls_critics_on_one_trunk_at_half_weight_and_separate_else(algo):
+    config = TrainConfig(env=ENV, algo=algo).validate()
+    if algo == "dcrl":  # docs/results/trunks.md: the rule's one layout level everywhere, faster
+        assert (config.trunks, config.standard_critic_weight) == ("critics", 0.5)
+    else:
+        assert (config.trunks, config.standard_critic_weight) == ("separate", 1.0)
+    # a layout or weight named is kept as named; the half weight belongs to auto's layout only
+    named = TrainConfig(env=ENV, algo="dcrl", trunks="critics").validate()
+    assert (named.trunks, named.standard_critic_weight) == ("critics", 1.0)
+    weighted = TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=2.0).validate()
+    assert (weighted.trunks, weighted.standard_critic_weight) == ("critics", 2.0)
+    assert TrainConfig(env=ENV, algo="dcrl", trunks="separate").validate().trunks == "separate"
+
+
+def test_the_default_dcrl_agent_has_two_trunks_and_v_h_at_half_the_critic_coeff():
+    env = make_small_env(num_envs=1)
+    agent = build_agent(TrainConfig(env=ENV, algo="dcrl").validate(), env)
+    lstms = {id(m) for m in agent.loss.modules() if isinstance(m, LSTMModule)}
+    assert len(lstms) == 2  # the actor's and the critics' (separate networks: 3)
+    assert agent.oracle_critic is agent.standard_critic
+    assert agent.loss.critic_weights == {"oracle": 0.5, "standard": 0.25}
 
 
 def test_a_shared_trunk_run_resumes_with_its_weights_and_refuses_another_layout(tmp_path, capsys):
@@ -318,6 +342,26 @@ def test_a_shared_trunk_run_resumes_with_its_weights_and_refuses_another_layout(
     capsys.readouterr()
     assert main(defaults, ["--resume", str(log_dir), "--trunks", "separate"], prog="a2c") == 2
     assert "--trunks" in capsys.readouterr().err
+
+
+def test_a_default_dcrl_run_records_its_resolved_layout_and_resumes_under_auto(tmp_path, capsys):
+    from torchrl_dcrl.training import a2c_defaults, main
+    from torchrl_dcrl.training.checkpoint import load_checkpoint
+
+    log_dir = tmp_path / "run"
+    argv = ["--env", "MiniGrid-Empty-5x5-v0", "--eval-episodes", "0", "--no-progress",
+            "--threads", "1", "--log-dir", str(log_dir)]  # fmt: skip
+    assert main(a2c_defaults(), [*argv, "--total-frames", "128"], prog="a2c") == 0
+    stored = load_checkpoint(log_dir)["config"]
+    assert (stored["trunks"], stored["standard_critic_weight"]) == ("critics", 0.5)
+    defaults = {**a2c_defaults(), "env": "MiniGrid-Empty-5x5-v0"}
+    resume = ["--resume", str(log_dir), "--no-progress", "--total-frames", "256"]
+    # auto typed again resolves to the run's layout: no clash
+    assert main(defaults, [*resume, "--trunks", "auto"], prog="a2c") == 0
+    assert load_checkpoint(log_dir)["frames"] == 256
+    capsys.readouterr()
+    assert main(defaults, [*resume, "--standard-critic-weight", "1"], prog="a2c") == 2
+    assert "--standard-critic-weight 0.5 (got 1.0)" in capsys.readouterr().err
 
 
 def test_a_critic_on_the_actors_trunk_needs_the_actor_to_record_and_a_synchronous_collector():
@@ -381,9 +425,8 @@ def test_the_standard_critic_weight_reaches_the_loss_and_is_refused_without_a_v_
     assert float(loss.critic_coeff) == 1.0
     recurrent = TrainConfig(env=ENV, algo="recurrent", standard_critic_weight=0.5).validate()
     assert build_agent(recurrent, env).loss.critic_weights == {"standard": 0.25}
-    assert (
-        build_agent(TrainConfig(env=ENV, algo="dcrl").validate(), env).loss.critic_weights is None
-    )
+    plain = TrainConfig(env=ENV, algo="dcrl", trunks="separate").validate()
+    assert build_agent(plain, env).loss.critic_weights is None
     with pytest.raises(ConfigError, match="--algo uaac has no V\\(h\\) critic"):
         TrainConfig(env=ENV, algo="uaac", standard_critic_weight=0.5).validate()
     for bad in (-1.0, 0.0):

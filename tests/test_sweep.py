@@ -39,6 +39,7 @@ BASE = {
     "eval_episodes": 2,
     "agent_view_size": 3,
     "total_frames": 256,
+    "trunks": "separate",  # the tests read each network's own states and records
 }
 
 

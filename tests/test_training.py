@@ -31,6 +31,7 @@ SMALL = {
     "eval_episodes": 4,
     "progress": False,
     "agent_view_size": 3,
+    "trunks": "separate",  # these tests read each network's own keys and metrics
 }
 PPO_SMALL = {
     **ppo_defaults(),
@@ -248,7 +249,7 @@ def test_every_fixed_choice_option_is_checked_when_set_from_python():
     assert found["objective"] == ("ppo", "a2c") and found["algo"] == ALGORITHMS
     # the encoder's own lists are the config's
     assert found["grid_coding"] == GRID_CODINGS and found["embedding_norm"] == EMBEDDING_NORMS
-    assert found["trunks"] == TRUNKS
+    assert found["trunks"] == ("auto", *TRUNKS)
     for name, allowed in found.items():
         flag = name.replace("_", "-")
         listed = ", ".join(allowed[:-1]) + f" or {allowed[-1]}"
@@ -521,13 +522,14 @@ def test_identity_settings_are_those_that_shape_the_run():
     from torchrl_dcrl.training.config import identity_fields
 
     # what a resumed run may not change: the method, the env and its view, the networks, the
-    # seed and the advantage's definition; the budget, logging and collection may change
+    # seed, the advantage's definition and the optimizer's kind (its moments are its own); the
+    # budget, logging, collection and the optimizer's hyperparameters may change
     assert set(identity_fields()) == {
         "env", "algo", "objective", "beta", "beta_schedule", "beta_end", "beta_min", "beta_max",
         "agent_view_size", "miniworld_state", "obs_size", "num_envs", "steps_per_env",
         "hidden_size", "grid_coding", "embedding_norm", "memory", "trunks", "observation_keys",
         "seed", "gamma", "lmbda", "sequence_length", "state_dial", "detach_standard_head",
-        "standard_critic_weight",
+        "standard_critic_weight", "optimizer",
     }  # fmt: skip
 
 

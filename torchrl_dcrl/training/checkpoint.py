@@ -9,6 +9,7 @@ the flags given; :func:`restore` loads the networks, the optimizer and the RNGs 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import random
 from pathlib import Path
@@ -124,9 +125,13 @@ def resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
     state = load_checkpoint(config.resume)
     stored = TrainConfig(**state["config"])
     identity = identity_fields()
-    clashes = [
-        f for f in identity if f in config.given and getattr(config, f) != getattr(stored, f)
-    ]
+    # the typed identity settings over the stored ones, resolved as validate() resolves them
+    # (--trunks auto is the stored run's layout if it resolves to it)
+    asked = dataclasses.replace(
+        stored, **{f: getattr(config, f) for f in config.given & set(identity)}
+    )
+    asked._resolve_layout()
+    clashes = [f for f in identity if f in config.given and getattr(asked, f) != getattr(stored, f)]
     if clashes:
         details = ", ".join(
             f"--{flag(f)} {getattr(stored, f)!r} (got {getattr(config, f)!r})" for f in clashes

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
@@ -27,6 +28,10 @@ TRUNK_ALGORITHMS = {
     "critics": ("dcrl", "dcrl_noclip"),
     "all": ("recurrent", "uaac", "dcrl", "dcrl_noclip"),
 }
+#: ``--trunks auto`` (the default): each method's layout and ``V(h)``'s loss weight, chosen by
+#: docs/results/trunks.md's pre-registered rule (level or better than separate networks on every
+#: suite, and faster). A method not named here trains separate networks at weight 1.
+DEFAULT_LAYOUTS = {"dcrl": ("critics", 0.5)}
 #: Why the others are left out.
 TRUNK_REASONS = {
     "critics": "it puts two history critics, V(h, s) and V(h), on one trunk, and only DCRL "
@@ -165,12 +170,13 @@ class TrainConfig:
         identity=True,
         default=False,
     )
-    standard_critic_weight: float = _help(
+    standard_critic_weight: float | None = _help(
         "V(h)'s loss at this multiple of --critic-coeff (1: every critic at --critic-coeff); "
-        "with --trunks critics or all it sets V(h)'s share of the shared trunk's gradient",
+        "with --trunks critics or all it sets V(h)'s share of the shared trunk's gradient. "
+        "Default: the layout's, 0.5 where --trunks auto puts DCRL's critics on one trunk, else 1",
         group=OPTIMIZATION,
         identity=True,
-        default=1.0,
+        default=None,
     )
     epochs: int = _help("PPO epochs per batch", group=OPTIMIZATION, default=4)
     minibatch_size: int = _help("PPO minibatch size in frames", group=OPTIMIZATION, default=256)
@@ -210,14 +216,16 @@ class TrainConfig:
         identity=True,
         default="lstm",
     )
-    trunks: Literal["separate", "critics", "all"] = _help(
+    trunks: Literal["auto", "separate", "critics", "all"] = _help(
         "how the networks share their history trunk (encoder and LSTM): separate (each its "
         "own, the paper's and the authors' layout); critics (V(h) and V(h, s) on one trunk, "
         "the state entering the oracle head only); all (the actor and the critics on the "
-        "actor's trunk, torch-ac's layout plus a state embedding)",
+        "actor's trunk, torch-ac's layout plus a state embedding); auto: critics with V(h)'s "
+        "loss at half weight for dcrl (as fast or faster and level with separate on every "
+        "suite, docs/results/trunks.md), separate for every other method",
         group=METHOD,
         identity=True,
-        default="separate",
+        default="auto",
     )
     state_dial: str = _help(
         "a dial of the privileged state's quality, '<dial>=<level>' (torchrl_dcrl.envs.dials): "
@@ -279,6 +287,20 @@ class TrainConfig:
     #: these from this config and the others from its checkpoint. Not a flag, not saved.
     given: frozenset[str] = field(default=frozenset(), repr=False, metadata={"cli": False})
 
+    def __post_init__(self) -> None:
+        self._resolve_layout()  # a config is concrete from the start: build_agent reads it
+
+    def _resolve_layout(self) -> None:
+        """``--trunks auto`` and an unset ``--standard-critic-weight`` as the method's own."""
+        if self.algo not in ALGORITHMS:  # validate() names it
+            return
+        if self.trunks == "auto":
+            self.trunks, weight = DEFAULT_LAYOUTS.get(self.algo, ("separate", 1.0))
+            if self.standard_critic_weight is None and _has_standard_critic(self.algo):
+                self.standard_critic_weight = weight
+        if self.standard_critic_weight is None:
+            self.standard_critic_weight = 1.0
+
     def validate(self) -> TrainConfig:
         """Raise :class:`ConfigError` naming the first bad option."""
         if not self.env:
@@ -288,6 +310,7 @@ class TrainConfig:
                 raise ConfigError(
                     f"--{flag(name)} must be {_either(allowed)}, got {getattr(self, name)!r}"
                 )
+        self._resolve_layout()
         if self.beta_min > self.beta_max:
             raise ConfigError(f"--beta-min {self.beta_min} exceeds --beta-max {self.beta_max}")
         for name in (
@@ -493,6 +516,8 @@ def parse_value(name: str, text: str) -> Any:
 def setting_type(f: dataclasses.Field) -> type:
     """The Python type a setting's text converts to (a ``Literal`` of strings is ``str``)."""
     hint = typing.get_type_hints(TrainConfig)[f.name]
+    if typing.get_origin(hint) is types.UnionType:  # ``float | None``: unset until validate
+        hint = next(a for a in typing.get_args(hint) if a is not type(None))
     return hint if hint in (bool, int, float) else str
 
 
