@@ -31,6 +31,7 @@ SMALL = {
     "eval_episodes": 4,
     "progress": False,
     "agent_view_size": 3,
+    "trunks": "separate",  # these tests read each network's own keys and metrics
 }
 PPO_SMALL = {
     **ppo_defaults(),
@@ -248,7 +249,7 @@ def test_every_fixed_choice_option_is_checked_when_set_from_python():
     assert found["objective"] == ("ppo", "a2c") and found["algo"] == ALGORITHMS
     # the encoder's own lists are the config's
     assert found["grid_coding"] == GRID_CODINGS and found["embedding_norm"] == EMBEDDING_NORMS
-    assert found["trunks"] == TRUNKS
+    assert found["trunks"] == ("auto", *TRUNKS)
     for name, allowed in found.items():
         flag = name.replace("_", "-")
         listed = ", ".join(allowed[:-1]) + f" or {allowed[-1]}"
