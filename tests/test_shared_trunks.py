@@ -364,6 +364,31 @@ def test_a_default_dcrl_run_records_its_resolved_layout_and_resumes_under_auto(t
     assert "--standard-critic-weight 0.5 (got 1.0)" in capsys.readouterr().err
 
 
+def test_auto_typed_on_resume_is_the_stored_methods_and_an_old_record_ran_separate(tmp_path):
+    import torch as th
+
+    from torchrl_dcrl.training import a2c_defaults, main
+    from torchrl_dcrl.training.checkpoint import CHECKPOINT, load_checkpoint
+
+    argv = ["--env", "MiniGrid-Empty-5x5-v0", "--eval-episodes", "0", "--no-progress",
+            "--threads", "1", "--total-frames", "128"]  # fmt: skip
+    uaac, old = tmp_path / "uaac", tmp_path / "old"
+    assert main(a2c_defaults(), [*argv, "--algo", "uaac", "--log-dir", str(uaac)]) == 0
+    # the command line's --algo is the recipe's (dcrl), for which auto is critics; the stored
+    # run is UAAC's, for which auto is separate: no clash
+    defaults = {**a2c_defaults(), "env": "MiniGrid-Empty-5x5-v0"}
+    resume = ["--no-progress", "--total-frames", "256", "--trunks", "auto"]
+    assert main(defaults, ["--resume", str(uaac), *resume]) == 0
+    # a DCRL checkpoint written before --trunks existed holds no layout: it ran separate
+    assert main(a2c_defaults(), [*argv, "--trunks", "separate", "--log-dir", str(old)]) == 0
+    state = load_checkpoint(old)
+    for key in ("trunks", "standard_critic_weight"):
+        del state["config"][key]
+    th.save(state, old / CHECKPOINT)
+    assert main(defaults, ["--resume", str(old), "--no-progress", "--total-frames", "256"]) == 0
+    assert load_checkpoint(old)["config"]["trunks"] == "separate"
+
+
 def test_a_critic_on_the_actors_trunk_needs_the_actor_to_record_and_a_synchronous_collector():
     env = make_small_env()
     actor, critic, _ = networks("all", env)

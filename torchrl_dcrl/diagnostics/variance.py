@@ -175,7 +175,7 @@ def load_two_critic_run(run_dir: str | Path):
         ValueError: the run's method lacks one of the two critics.
     """
     state = load_checkpoint(str(run_dir))
-    config = TrainConfig(**state["config"])
+    config = TrainConfig.from_record(state["config"])
     agent = build_agent(config)
     if agent.oracle_critic is None or agent.standard_critic is None or config.algo == "dcrl_state":
         raise ValueError(f"{run_dir} ({config.algo}) does not have both V(h, s) and V(h)")

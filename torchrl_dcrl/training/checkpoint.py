@@ -123,14 +123,14 @@ def resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
             with both values).
     """
     state = load_checkpoint(config.resume)
-    stored = TrainConfig(**state["config"])
+    stored = TrainConfig.from_record(state["config"])
     identity = identity_fields()
-    # the typed identity settings over the stored ones, resolved as validate() resolves them
-    # (--trunks auto is the stored run's layout if it resolves to it)
-    asked = dataclasses.replace(
-        stored, **{f: getattr(config, f) for f in config.given & set(identity)}
-    )
-    asked._resolve_layout()
+    # the typed identity settings over the stored ones; --trunks auto, typed, is resolved for
+    # the stored run's method (the command line's config resolved it for its own --algo)
+    typed = {f: getattr(config, f) for f in config.given & set(identity)}
+    if "trunks" in typed and getattr(config, "auto_layout", False):
+        typed["trunks"] = "auto"
+    asked = dataclasses.replace(stored, **typed)
     clashes = [f for f in identity if f in config.given and getattr(asked, f) != getattr(stored, f)]
     if clashes:
         details = ", ".join(

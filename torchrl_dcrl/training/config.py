@@ -32,6 +32,10 @@ TRUNK_ALGORITHMS = {
 #: docs/results/trunks.md's pre-registered rule (level or better than separate networks on every
 #: suite, and faster). A method not named here trains separate networks at weight 1.
 DEFAULT_LAYOUTS = {"dcrl": ("critics", 0.5)}
+#: what a run recorded before a setting existed ran with: a config read back from a record or a
+#: checkpoint (:meth:`TrainConfig.from_record`) takes these for the keys it lacks, not today's
+#: defaults (before ``--trunks auto`` every network was separate)
+RECORDED_BEFORE = {"trunks": "separate", "standard_critic_weight": 1.0}
 #: Why the others are left out.
 TRUNK_REASONS = {
     "critics": "it puts two history critics, V(h, s) and V(h), on one trunk, and only DCRL "
@@ -290,11 +294,25 @@ class TrainConfig:
     def __post_init__(self) -> None:
         self._resolve_layout()  # a config is concrete from the start: build_agent reads it
 
+    @classmethod
+    def from_record(cls, data: dict[str, Any]) -> TrainConfig:
+        """The config a record or checkpoint holds (``config.to_dict()``), as that run ran.
+
+        A key the record lacks takes :data:`RECORDED_BEFORE`'s value where it has one: a DCRL
+        checkpoint written before ``--trunks`` existed has separate networks.
+
+        Examples:
+            >>> TrainConfig.from_record({"env": "MiniGrid-Empty-5x5-v0", "algo": "dcrl"}).trunks
+            'separate'
+        """
+        return cls(**{**RECORDED_BEFORE, **data})
+
     def _resolve_layout(self) -> None:
         """``--trunks auto`` and an unset ``--standard-critic-weight`` as the method's own."""
         if self.algo not in ALGORITHMS:  # validate() names it
             return
         if self.trunks == "auto":
+            self.auto_layout = True  # not a setting: resume_config reads it to resolve again
             self.trunks, weight = DEFAULT_LAYOUTS.get(self.algo, ("separate", 1.0))
             if self.standard_critic_weight is None and _has_standard_critic(self.algo):
                 self.standard_critic_weight = weight

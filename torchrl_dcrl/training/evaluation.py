@@ -49,7 +49,7 @@ def load_trained_actor(run_dir: str, env: Callable[..., EnvBase] | None = None):
             own config.
     """
     state = load_checkpoint(run_dir)
-    config = TrainConfig(**state["config"])
+    config = TrainConfig.from_record(state["config"])
     agent = build_agent(config, env)
     try:
         agent.loss.load_state_dict(state["loss"])
