@@ -72,7 +72,9 @@ def run(argv: list[str]) -> int:
     loop.initial_statistics = scaled_statistics(args.factor)  # the one change
     flags = ["--env", args.env, "--algo", args.algo, "--seed", str(args.seed)]
     argv = [*flags, "--log-dir", str(log_dir), *rest]
-    return main(ppo_dcrl.DEFAULTS, argv, prog="reward_scale.py", env_defaults=ppo_dcrl.env_defaults)
+    # separate networks, as the control suite's cell it is one change beside (--trunks overrides)
+    defaults = {**ppo_dcrl.DEFAULTS, "trunks": "separate"}
+    return main(defaults, argv, prog="reward_scale.py", env_defaults=ppo_dcrl.env_defaults)
 
 
 if __name__ == "__main__":
