@@ -304,7 +304,10 @@ def test_the_default_layout_is_dcrls_critics_on_one_trunk_at_half_weight_and_sep
         assert (config.trunks, config.standard_critic_weight) == ("critics", 0.5)
     else:
         assert (config.trunks, config.standard_critic_weight) == ("separate", 1.0)
-    # a layout or weight named is kept as named; the half weight belongs to auto's layout only
+
+
+def test_a_layout_or_weight_named_is_kept_as_named():
+    # the half weight belongs to auto's layout only
     named = TrainConfig(env=ENV, algo="dcrl", trunks="critics").validate()
     assert (named.trunks, named.standard_critic_weight) == ("critics", 1.0)
     weighted = TrainConfig(env=ENV, algo="dcrl", standard_critic_weight=2.0).validate()

@@ -127,11 +127,11 @@ def resume_config(config: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
     identity = identity_fields()
     # the typed identity settings over the stored ones; --trunks auto, typed, is resolved for
     # the stored run's method (the command line's config resolved it for its own --algo)
-    typed = {f: getattr(config, f) for f in config.given & set(identity)}
+    typed = {f: getattr(config, f) for f in identity if f in config.given}
     if "trunks" in typed and getattr(config, "auto_layout", False):
         typed["trunks"] = "auto"
     asked = dataclasses.replace(stored, **typed)
-    clashes = [f for f in identity if f in config.given and getattr(asked, f) != getattr(stored, f)]
+    clashes = [f for f in typed if getattr(asked, f) != getattr(stored, f)]
     if clashes:
         details = ", ".join(
             f"--{flag(f)} {getattr(stored, f)!r} (got {getattr(config, f)!r})" for f in clashes
