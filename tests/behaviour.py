@@ -3,10 +3,12 @@
 ``python tests/behaviour.py`` writes ``tests/golden/behaviour.json``: for each case of
 :data:`CASES` (and a run stopped and resumed), every training scalar the loop logs at every
 update (times and frames/s aside) and the summary's returns, with the CPU they were computed
-on. ``tests/test_behaviour.py`` runs the same cases and compares. Floating point differs
-between CPUs (another vector unit sums in another order, and a few hundred updates later two
-runs of one seed part: docs/results/fair_baselines.md), so the comparison is exact on the CPU
-the file was written on and to 1e-4 elsewhere (``test_behaviour.CROSS_CPU``; an explained
+on. ``python tests/behaviour.py NAME...`` records only the named cases, each with its own
+CPU, and keeps the others as they were: a case added later does not rewrite the old ones.
+``tests/test_behaviour.py`` runs the same cases and compares. Floating point differs between
+CPUs (another vector unit sums in another order, and a few hundred updates later two runs of
+one seed part: docs/results/fair_baselines.md), so the comparison is exact on the CPU a case
+was recorded on and to 1e-4 elsewhere (``test_behaviour.CROSS_CPU``; an explained
 variance, a difference of nearly equal numbers, by its ``1 - EV``).
 """
 
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -37,6 +40,8 @@ SMALL = {
 PPO = {**ppo_defaults(), **SMALL, "steps_per_env": 32, "sequence_length": 8,
        "minibatch_size": 64, "epochs": 2, "total_frames": 512}  # fmt: skip
 A2C = {**a2c_defaults(), **SMALL, "total_frames": 512}
+#: the two critics on one history trunk, ``V(h)``'s loss at half weight (issue 42)
+HALVED = {"algo": "dcrl", "trunks": "critics", "standard_critic_weight": 0.5}
 #: case -> config: the paper's method and its baselines under both objectives
 CASES = {
     "dcrl_ppo": {**PPO, "algo": "dcrl"},
@@ -44,6 +49,10 @@ CASES = {
     "uaac_ppo": {**PPO, "algo": "uaac"},
     "oracle_guiding_a2c": {**A2C, "algo": "oracle_guiding"},
     "dcrl_adaptive_ppo": {**PPO, "algo": "dcrl", "beta_schedule": "adaptive"},
+    # DCRL's default layout (config.DEFAULT_LAYOUTS), named rather than ``auto`` so that a
+    # change of the default does not move what these cases pin
+    "dcrl_critics_halved_ppo": {**PPO, **HALVED},
+    "dcrl_critics_halved_a2c": {**A2C, **HALVED},
 }
 #: scalars that measure the machine, not the run
 UNTIMED = ("fps",)
@@ -95,16 +104,30 @@ def record_all(root: Path) -> dict:
     return out
 
 
-def main() -> None:
+def case_cpu(golden: dict, name: str) -> str:
+    """The CPU a case of the golden file was computed on (its own, else the file's)."""
+    return golden["cases"][name].get("cpu", golden["cpu"])
+
+
+def main(names: list[str]) -> None:
     import tempfile
 
     torch.set_num_threads(1)
+    unknown = sorted(set(names) - {*CASES, "dcrl_ppo_resumed"})
+    if unknown:
+        raise SystemExit(f"no case named {unknown}; the cases: {[*CASES, 'dcrl_ppo_resumed']}")
     with tempfile.TemporaryDirectory() as tmp:
-        cases = record_all(Path(tmp))
+        if not names:
+            golden = {"cpu": cpu(), "cases": record_all(Path(tmp))}
+        else:
+            golden = json.loads(GOLDEN.read_text())
+            for name in names:
+                run = run_resumed if name == "dcrl_ppo_resumed" else partial(run_case, CASES[name])
+                golden["cases"][name] = {**run(Path(tmp) / name), "cpu": cpu()}
     GOLDEN.parent.mkdir(exist_ok=True)
-    GOLDEN.write_text(json.dumps({"cpu": cpu(), "cases": cases}, indent=1) + "\n")
-    print(f"wrote {GOLDEN} ({cpu()}): {', '.join(cases)}", file=sys.stderr)
+    GOLDEN.write_text(json.dumps(golden, indent=1) + "\n")
+    print(f"wrote {GOLDEN} ({cpu()}): {', '.join(names or golden['cases'])}", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -1,7 +1,8 @@
 """The training loop's behaviour, pinned: every logged scalar as tests/golden/behaviour.json has it.
 
 The file was written by ``python tests/behaviour.py`` before the loop was split into modules
-(issue 32); a change that alters any number of any update of these runs fails here. Exact on
+(issue 32), and DCRL's default layout's two cases were added on issue 42; a change that alters
+any number of any update of these runs fails here. Exact on
 the CPU the file was written on, to 1e-4 elsewhere (an explained variance by
 its ``1 - EV``; tests/behaviour.py says why).
 """
@@ -10,7 +11,7 @@ import json
 import math
 
 import pytest
-from behaviour import CASES, GOLDEN, cpu, run_case, run_resumed
+from behaviour import CASES, GOLDEN, case_cpu, cpu, run_case, run_resumed
 
 GOLD = json.loads(GOLDEN.read_text())
 #: relative tolerance on another CPU than the golden file's: the largest drift seen, the
@@ -49,4 +50,5 @@ def test_every_logged_scalar_is_as_before(name, tmp_path):
         got = run_case(CASES[name], tmp_path)
     expected = GOLD["cases"][name]
     assert expected["scalars"], "the golden file holds no scalars"
-    same(json.loads(json.dumps(got)), expected, exact=GOLD["cpu"] == cpu(), where=name)
+    expected = {k: v for k, v in expected.items() if k != "cpu"}
+    same(json.loads(json.dumps(got)), expected, exact=case_cpu(GOLD, name) == cpu(), where=name)
