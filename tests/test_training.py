@@ -202,6 +202,45 @@ def test_a_flag_given_on_resume_sets_the_loss_and_optimizer_and_the_checkpoint_t
         resumed(optimizer="adam")
 
 
+def test_a_resume_that_moves_a_schedules_horizon_says_so_and_the_run_follows_the_new_one(
+    tmp_path, capsys
+):
+    from torchrl_dcrl.training.loop import setup
+
+    def resumed(log_dir, **flags):
+        config = TrainConfig(resume=str(log_dir), **flags)
+        config.given = frozenset({"resume", *flags})  # as the typed flags would
+        return setup(config)
+
+    # a linear beta from 0.5 to 0 over 256 frames ends at 0; over 512, frame 256 is halfway
+    quiet = {**A2C_SMALL, "eval_episodes": 0}
+    linear = {**quiet, "beta_schedule": "linear", "beta": 0.5, "beta_end": 0.0}
+    train(TrainConfig(**linear, log_dir=str(tmp_path / "beta")).validate())
+    capsys.readouterr()
+    run = resumed(tmp_path / "beta", total_frames=512)
+    err = capsys.readouterr().err
+    assert run.state.frames == 256
+    assert run.agent.loss.value_estimator.schedule(256) == pytest.approx(0.25)
+    assert "linear beta schedule runs over 512 frames, not 256" in err
+    assert "beta at the resume (frame 256) is 0.25, not 0" in err
+    # Oracle Guiding keeps the state with probability 1 - frames / (fraction * budget)
+    guiding = {**quiet, "algo": "oracle_guiding", "guide_decay_fraction": 1.0}
+    train(TrainConfig(**guiding, log_dir=str(tmp_path / "og")).validate())
+    capsys.readouterr()
+    run = resumed(tmp_path / "og", total_frames=512)
+    err = capsys.readouterr().err
+    assert run.agent.guide_schedule(256) == pytest.approx(0.5)
+    assert "Oracle Guiding's decay runs over 512 frames, not 256" in err
+    assert "keep-probability at the resume (frame 256) is 0.5, not 0" in err
+    # the same budget, or a constant beta, moves nothing and says nothing
+    resumed(tmp_path / "og")
+    assert "warning" not in capsys.readouterr().err
+    train(TrainConfig(**quiet, log_dir=str(tmp_path / "constant")).validate())
+    capsys.readouterr()
+    resumed(tmp_path / "constant", total_frames=512)
+    assert "warning" not in capsys.readouterr().err
+
+
 def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):
     config = TrainConfig(**{**A2C_SMALL, "eval_episodes": 0, "log_dir": str(tmp_path)})
     train(config.validate())

@@ -40,7 +40,7 @@ from torchrl_dcrl.objectives import (
 from torchrl_dcrl.objectives.value import CRITICS
 from torchrl_dcrl.training.config import ConfigError, TrainConfig, env_kwargs
 
-__all__ = ["Agent", "beta_schedule", "build_agent"]
+__all__ = ["Agent", "beta_schedule", "build_agent", "horizon_moves"]
 
 #: algorithm -> the kind of critic in (the oracle slot, the standard slot): "hs" is V(h, s), "h"
 #: is V(h), "s" is V(s), None an empty slot.
@@ -174,6 +174,47 @@ def beta_schedule(config: TrainConfig) -> BetaSchedule:
     return ConstantBeta(config.beta)
 
 
+def horizon_moves(before: TrainConfig, after: TrainConfig, frames: int) -> list[str]:
+    """What a resume with another horizon moves, one line per schedule.
+
+    A linear or cosine beta runs over the budget (``total_frames``), and Oracle Guiding's
+    keep-probability over ``guide_decay_fraction`` of it, so a run extended (or cut) at resume,
+    or given another fraction, takes the new horizon from the resume on, and its value there
+    jumps. The run goes on as it is asked to; each line names the schedule, both horizons and
+    its value at the resume before and after.
+
+    Examples:
+        >>> import dataclasses
+        >>> old = TrainConfig(beta_schedule="linear", beta=0.5, beta_end=0.0, total_frames=1000)
+        >>> extended = dataclasses.replace(old, total_frames=2000)
+        >>> horizon_moves(old, extended, frames=500)[0].split(": ")[1]
+        'beta at the resume (frame 500) is 0.375, not 0.25'
+        >>> horizon_moves(old, extended, frames=0)  # nothing has moved yet
+        []
+    """
+    moved = []
+    if after.beta_schedule in ("linear", "cosine"):
+        old, new = beta_schedule(before)(frames), beta_schedule(after)(frames)
+        moved.append((f"the {after.beta_schedule} beta schedule", "beta", old, new,
+                      before.total_frames, after.total_frames))  # fmt: skip
+    if after.algo == "oracle_guiding":
+        old_frames, new_frames = _decay_frames(before), _decay_frames(after)
+        old, new = LinearDecay(old_frames)(frames), LinearDecay(new_frames)(frames)
+        moved.append(("Oracle Guiding's decay", "the keep-probability", old, new,
+                      old_frames, new_frames))  # fmt: skip
+    return [
+        f"{name} runs over {new_horizon} frames, not {old_horizon}: {what} at the resume (frame "
+        f"{frames}) is {new:.4g}, not {old:.4g}"
+        for name, what, old, new, old_horizon, new_horizon in moved
+        if old != new
+    ]
+
+
+def _decay_frames(config: TrainConfig) -> int:
+    """Oracle Guiding's decay horizon: ``--guide-decay-fraction`` of the budget."""
+    return max(1, int(config.guide_decay_fraction * config.total_frames))
+
+
 def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | None = None) -> Agent:
     """Build the actor, the critics and the loss of ``config.algo`` for ``env``'s specs.
 
@@ -257,5 +298,5 @@ def build_agent(config: TrainConfig, env: EnvBase | Callable[..., EnvBase] | Non
     recorder = RecordRecurrentStates(oracle, standard, actor=actor)  # and checks its primer
     guide = None
     if config.algo == "oracle_guiding":
-        guide = LinearDecay(max(1, int(config.guide_decay_fraction * config.total_frames)))
+        guide = LinearDecay(_decay_frames(config))
     return Agent(actor, oracle, standard, collector_policy(actor), recorder, loss, guide)

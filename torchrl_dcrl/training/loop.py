@@ -29,7 +29,7 @@ from torchrl.data import TensorDictReplayBuffer
 
 from torchrl_dcrl.envs import control_task, success_threshold
 from torchrl_dcrl.envs.control import initial_statistics
-from torchrl_dcrl.training.agent import Agent, build_agent
+from torchrl_dcrl.training.agent import Agent, build_agent, horizon_moves
 from torchrl_dcrl.training.checkpoint import (
     CHECKPOINT,
     restore,
@@ -207,6 +207,9 @@ def setup(config: TrainConfig, env: EnvFactory | None = None) -> Run:
     state = RunState.from_checkpoint(stored)
     if stored:
         trim_scalars(log_dir / METRICS / "scalars", state.frames)
+        before = TrainConfig.from_record(stored["config"])
+        for line in horizon_moves(before, config, state.frames):
+            warn(f"warning: {line}")
     # a resumed run reseeds its envs (their state is not checkpointed); the RNGs of torch,
     # numpy and random continue from the checkpoint
     state.env_seed = config.seed + 7919 * state.updates
