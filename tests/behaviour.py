@@ -113,9 +113,12 @@ def main(names: list[str]) -> None:
     import tempfile
 
     torch.set_num_threads(1)
+    names = list(dict.fromkeys(names))  # a name given twice is recorded once
     unknown = sorted(set(names) - {*CASES, "dcrl_ppo_resumed"})
     if unknown:
         raise SystemExit(f"no case named {unknown}; the cases: {[*CASES, 'dcrl_ppo_resumed']}")
+    if names and not GOLDEN.is_file():
+        raise SystemExit(f"no {GOLDEN} to add cases to: run python tests/behaviour.py first")
     with tempfile.TemporaryDirectory() as tmp:
         if not names:
             golden = {"cpu": cpu(), "cases": record_all(Path(tmp))}

@@ -2,9 +2,8 @@
 
 The file was written by ``python tests/behaviour.py`` before the loop was split into modules
 (issue 32), and DCRL's default layout's two cases were added on issue 42; a change that alters
-any number of any update of these runs fails here. Exact on
-the CPU the file was written on, to 1e-4 elsewhere (an explained variance by
-its ``1 - EV``; tests/behaviour.py says why).
+any number of any update of these runs fails here. Exact on the CPU each case was recorded
+on, to 1e-4 elsewhere (an explained variance by its ``1 - EV``; tests/behaviour.py says why).
 """
 
 import json
@@ -14,8 +13,8 @@ import pytest
 from behaviour import CASES, GOLDEN, case_cpu, cpu, run_case, run_resumed
 
 GOLD = json.loads(GOLDEN.read_text())
-#: relative tolerance on another CPU than the golden file's: the largest drift seen, the
-#: golden file's AVX2 against AVX-512 over these runs, is 1.9e-5 (an explained variance's
+#: relative tolerance on another CPU than the one a case was recorded on: the largest drift
+#: seen, the golden file's AVX2 against AVX-512 over these runs, is 1.9e-5 (an explained variance's
 #: ratio on the Oracle Guiding A2C run) and grows with the updates as the runs part
 CROSS_CPU = 1e-4
 

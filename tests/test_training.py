@@ -205,40 +205,54 @@ def test_a_flag_given_on_resume_sets_the_loss_and_optimizer_and_the_checkpoint_t
 def test_a_resume_that_moves_a_schedules_horizon_says_so_and_the_run_follows_the_new_one(
     tmp_path, capsys
 ):
+    import dataclasses
+
+    from torchrl_dcrl.training.agent import horizon_moves
     from torchrl_dcrl.training.loop import setup
 
     def resumed(log_dir, **flags):
         config = TrainConfig(resume=str(log_dir), **flags)
         config.given = frozenset({"resume", *flags})  # as the typed flags would
-        return setup(config)
+        return config
 
-    # a linear beta from 0.5 to 0 over 256 frames ends at 0; over 512, frame 256 is halfway
+    # a linear beta from 0.5 to 0 over 256 frames ends at 0; over 512 frames, the first update
+    # after the resume (its batch of 32 ends at frame 288) reads 0.5 * (1 - 288 / 512)
     quiet = {**A2C_SMALL, "eval_episodes": 0}
     linear = {**quiet, "beta_schedule": "linear", "beta": 0.5, "beta_end": 0.0}
     train(TrainConfig(**linear, log_dir=str(tmp_path / "beta")).validate())
     capsys.readouterr()
-    run = resumed(tmp_path / "beta", total_frames=512)
+    train(resumed(tmp_path / "beta", total_frames=512))
     err = capsys.readouterr().err
-    assert run.state.frames == 256
-    assert run.agent.loss.value_estimator.schedule(256) == pytest.approx(0.25)
     assert "linear beta schedule runs over 512 frames, not 256" in err
-    assert "beta at the resume (frame 256) is 0.25, not 0" in err
-    # Oracle Guiding keeps the state with probability 1 - frames / (fraction * budget)
-    guiding = {**quiet, "algo": "oracle_guiding", "guide_decay_fraction": 1.0}
+    assert "the next update's beta (frame 288) is 0.2188, not 0" in err
+    steps, betas = read_scalar(tmp_path / "beta" / "metrics" / "scalars", "train/beta")
+    assert betas[steps.index(256)] == pytest.approx(0.0)  # the run before the resume
+    assert betas[steps.index(288)] == pytest.approx(0.21875)
+    # Oracle Guiding keeps the state with probability 1 - frames / (fraction * budget): the
+    # first batch after the resume is collected at keep-probability 1 - 256 / 512
+    guiding = {**linear, "algo": "oracle_guiding", "guide_decay_fraction": 1.0}
     train(TrainConfig(**guiding, log_dir=str(tmp_path / "og")).validate())
     capsys.readouterr()
-    run = resumed(tmp_path / "og", total_frames=512)
+    run = setup(resumed(tmp_path / "og", total_frames=512))
     err = capsys.readouterr().err
-    assert run.agent.guide_schedule(256) == pytest.approx(0.5)
+    assert run.agent.guide_schedule(run.state.frames) == pytest.approx(0.5)
     assert "Oracle Guiding's decay runs over 512 frames, not 256" in err
-    assert "keep-probability at the resume (frame 256) is 0.5, not 0" in err
-    # the same budget, or a constant beta, moves nothing and says nothing
-    resumed(tmp_path / "og")
-    assert "warning" not in capsys.readouterr().err
-    train(TrainConfig(**quiet, log_dir=str(tmp_path / "constant")).validate())
-    capsys.readouterr()
-    resumed(tmp_path / "constant", total_frames=512)
-    assert "warning" not in capsys.readouterr().err
+    assert "keep-probability of the next batch (frame 256) is 0.5, not 0" in err
+    assert "beta" not in err  # one critic: no beta to mix, whatever the schedule
+    # a budget cut below the frames trained runs no update: nothing to say, though the beta
+    # of frame 288 differs between the horizons (0.5 * (1 - 288 / 1024) against 0)
+    interrupted = TrainConfig(**{**linear, "total_frames": 1024})
+    cut = dataclasses.replace(interrupted, total_frames=128)
+    assert horizon_moves(interrupted, cut, frames=256) == []
+    assert horizon_moves(interrupted, dataclasses.replace(cut, total_frames=257), frames=256)
+    # the same budget, or a constant beta: nothing said
+    for log_dir, flags in (("og", {}), ("beta", {"total_frames": 512}), ("constant", {})):
+        if log_dir == "constant":
+            train(TrainConfig(**quiet, log_dir=str(tmp_path / log_dir)).validate())
+            flags = {"total_frames": 512}
+        capsys.readouterr()
+        setup(resumed(tmp_path / log_dir, **flags))
+        assert "warning" not in capsys.readouterr().err, (log_dir, flags)
 
 
 def test_corrupted_or_mismatched_checkpoint_is_an_error(tmp_path):

@@ -180,32 +180,40 @@ def horizon_moves(before: TrainConfig, after: TrainConfig, frames: int) -> list[
     A linear or cosine beta runs over the budget (``total_frames``), and Oracle Guiding's
     keep-probability over ``guide_decay_fraction`` of it, so a run extended (or cut) at resume,
     or given another fraction, takes the new horizon from the resume on, and its value there
-    jumps. The run goes on as it is asked to; each line names the schedule, both horizons and
-    its value at the resume before and after.
+    can jump. The run goes on as it is asked to; each line names the schedule, both horizons
+    and the value the run will use next under each: the beta of the first update after the
+    resume (read at the end of its batch, ``frames + frames_per_batch``), the keep-probability
+    of the first batch collected (read at ``frames``). Silent where nothing reads the schedule
+    (beta without two critics to mix; a budget already reached) or nothing moves (both
+    horizons passed).
 
     Examples:
         >>> import dataclasses
-        >>> old = TrainConfig(beta_schedule="linear", beta=0.5, beta_end=0.0, total_frames=1000)
+        >>> old = TrainConfig(beta_schedule="linear", beta=0.5, beta_end=0.0, total_frames=1000,
+        ...                   num_envs=4, steps_per_env=25)
         >>> extended = dataclasses.replace(old, total_frames=2000)
-        >>> horizon_moves(old, extended, frames=500)[0].split(": ")[1]
-        'beta at the resume (frame 500) is 0.375, not 0.25'
-        >>> horizon_moves(old, extended, frames=0)  # nothing has moved yet
+        >>> horizon_moves(old, extended, frames=400)[0].split(": ")[1]
+        "the next update's beta (frame 500) is 0.375, not 0.25"
+        >>> horizon_moves(old, dataclasses.replace(old, total_frames=300), frames=400)
         []
     """
+    if frames >= after.total_frames:  # no update will run
+        return []
     moved = []
-    if after.beta_schedule in ("linear", "cosine"):
-        old, new = beta_schedule(before)(frames), beta_schedule(after)(frames)
-        moved.append((f"the {after.beta_schedule} beta schedule", "beta", old, new,
-                      before.total_frames, after.total_frames))  # fmt: skip
+    if after.beta_schedule in ("linear", "cosine") and all(CRITIC_KINDS[after.algo]):
+        at = frames + after.frames_per_batch
+        old, new = beta_schedule(before)(at), beta_schedule(after)(at)
+        moved.append((f"the {after.beta_schedule} beta schedule", "the next update's beta", at,
+                      old, new, before.total_frames, after.total_frames))  # fmt: skip
     if after.algo == "oracle_guiding":
         old_frames, new_frames = _decay_frames(before), _decay_frames(after)
         old, new = LinearDecay(old_frames)(frames), LinearDecay(new_frames)(frames)
-        moved.append(("Oracle Guiding's decay", "the keep-probability", old, new,
-                      old_frames, new_frames))  # fmt: skip
+        moved.append(("Oracle Guiding's decay", "the keep-probability of the next batch",
+                      frames, old, new, old_frames, new_frames))  # fmt: skip
     return [
-        f"{name} runs over {new_horizon} frames, not {old_horizon}: {what} at the resume (frame "
-        f"{frames}) is {new:.4g}, not {old:.4g}"
-        for name, what, old, new, old_horizon, new_horizon in moved
+        f"{name} runs over {new_horizon} frames, not {old_horizon}: {what} (frame {at}) is "
+        f"{new:.4g}, not {old:.4g}"
+        for name, what, at, old, new, old_horizon, new_horizon in moved
         if old != new
     ]
 
