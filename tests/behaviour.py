@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import sys
-from functools import partial
 from pathlib import Path
 
 import torch
@@ -97,11 +96,18 @@ def run_resumed(log_dir: Path) -> dict:
     return {"scalars": scalars(log_dir), "summary": outcome(summary)}
 
 
+#: every case of the golden file: the configs of :data:`CASES`, then the resumed run
+NAMES = (*CASES, "dcrl_ppo_resumed")
+
+
+def run_named(name: str, log_dir: Path) -> dict:
+    """Train the case ``name`` of :data:`NAMES` under ``log_dir``; what the golden file holds."""
+    return run_resumed(log_dir) if name == "dcrl_ppo_resumed" else run_case(CASES[name], log_dir)
+
+
 def record_all(root: Path) -> dict:
     """Every case, and the resumed run, under ``root``."""
-    out = {name: run_case(config, root / name) for name, config in CASES.items()}
-    out["dcrl_ppo_resumed"] = run_resumed(root / "dcrl_ppo_resumed")
-    return out
+    return {name: run_named(name, root / name) for name in NAMES}
 
 
 def case_cpu(golden: dict, name: str) -> str:
@@ -114,9 +120,9 @@ def main(names: list[str]) -> None:
 
     torch.set_num_threads(1)
     names = list(dict.fromkeys(names))  # a name given twice is recorded once
-    unknown = sorted(set(names) - {*CASES, "dcrl_ppo_resumed"})
+    unknown = sorted(set(names) - set(NAMES))
     if unknown:
-        raise SystemExit(f"no case named {unknown}; the cases: {[*CASES, 'dcrl_ppo_resumed']}")
+        raise SystemExit(f"no case named {unknown}; the cases: {list(NAMES)}")
     if names and not GOLDEN.is_file():
         raise SystemExit(f"no {GOLDEN} to add cases to: run python tests/behaviour.py first")
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,8 +131,7 @@ def main(names: list[str]) -> None:
         else:
             golden = json.loads(GOLDEN.read_text())
             for name in names:
-                run = run_resumed if name == "dcrl_ppo_resumed" else partial(run_case, CASES[name])
-                golden["cases"][name] = {**run(Path(tmp) / name), "cpu": cpu()}
+                golden["cases"][name] = {**run_named(name, Path(tmp) / name), "cpu": cpu()}
     GOLDEN.parent.mkdir(exist_ok=True)
     GOLDEN.write_text(json.dumps(golden, indent=1) + "\n")
     print(f"wrote {GOLDEN} ({cpu()}): {', '.join(names or golden['cases'])}", file=sys.stderr)

@@ -10,7 +10,7 @@ import json
 import math
 
 import pytest
-from behaviour import CASES, GOLDEN, case_cpu, cpu, run_case, run_resumed
+from behaviour import GOLDEN, NAMES, case_cpu, cpu, run_named
 
 GOLD = json.loads(GOLDEN.read_text())
 #: relative tolerance on another CPU than the one a case was recorded on: the largest drift
@@ -41,12 +41,9 @@ def same(actual, expected, exact: bool, where: str) -> None:
         assert actual == pytest.approx(expected, rel=CROSS_CPU, abs=1e-7), where
 
 
-@pytest.mark.parametrize("name", [*CASES, "dcrl_ppo_resumed"])
+@pytest.mark.parametrize("name", NAMES)
 def test_every_logged_scalar_is_as_before(name, tmp_path):
-    if name == "dcrl_ppo_resumed":
-        got = run_resumed(tmp_path)
-    else:
-        got = run_case(CASES[name], tmp_path)
+    got = run_named(name, tmp_path)
     expected = GOLD["cases"][name]
     assert expected["scalars"], "the golden file holds no scalars"
     expected = {k: v for k, v in expected.items() if k != "cpu"}
